@@ -1,0 +1,29 @@
+"""lqempc: economic MPC analysed through the LQ approximation of its OCP.
+
+The pipeline follows Faulwasser & Zanon, "Primal or Dual Terminal
+Constraints in Economic MPC?": steady state with its multiplier λ̄, LQ
+approximation, convex LQ-OCP, nonlinear OCP for the three terminal schemes,
+their comparison, the paper's assumptions, closed loops and stabilizing
+horizons.
+"""
+
+from importlib.metadata import PackageNotFoundError, version as _version
+
+from . import models
+from .exceptions import ModelError, SolverError
+from .problem import EconomicOCP, Scheme, as_scheme
+from .steady_state import SteadyState, solve_steady_state
+from .lq import LQApproximation, linearize, lq_model
+from .ocp import OCPSolution, OCPSolver, solve_ocp
+from .structure import euler_lagrange_residuals
+
+try:
+    __version__ = _version("lqempc")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0.0.0"
+
+__all__ = [
+    "EconomicOCP", "Scheme", "as_scheme", "models", "ModelError", "SolverError",
+    "SteadyState", "solve_steady_state", "LQApproximation", "linearize", "lq_model",
+    "OCPSolution", "OCPSolver", "solve_ocp", "euler_lagrange_residuals",
+]

@@ -1,0 +1,173 @@
+"""The LQ approximation of the OCP at the SOP optimum (eq. lqr_ocp)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .exceptions import ModelError
+from .problem import EconomicOCP, Scheme, as_scheme
+from .steady_state import SteadyState
+
+__all__ = ["LQApproximation", "linearize"]
+
+
+@dataclass(frozen=True, eq=False)
+class LQApproximation:
+    """Data of the LQ-OCP (eq. lqr_ocp) in deviation coordinates.
+
+    Attributes
+    ----------
+    A, B : ndarray
+        ``f_x``, ``f_u`` at ``(x̄, ū)``.
+    C, D : ndarray
+        ``g_x``, ``g_u`` of the stacked constraint function (bounds first).
+    Q, S, R : ndarray
+        Blocks of ``W = ∇²_{zz} L̄`` (Hessian of the SOP Lagrangian).
+    q, r : ndarray
+        ``ℓ_x``, ``ℓ_u``; ``w = [q; r]``.
+    g_bar : ndarray
+        ``g(x̄, ū)``; the path constraints read ``C Δx + D Δu + g_bar <= 0``.
+    x_bar, u_bar, lam_bar, mu_bar : ndarray
+        The expansion point (SOP primal-dual optimum).
+    nx, nu : int
+    name : str
+        Name of the model it came from.
+    h_rows : int
+        Number of rows of ``g`` that come from the user's ``h`` (the last ones).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Q: np.ndarray
+    S: np.ndarray
+    R: np.ndarray
+    q: np.ndarray
+    r: np.ndarray
+    g_bar: np.ndarray
+    x_bar: np.ndarray
+    u_bar: np.ndarray
+    lam_bar: np.ndarray
+    mu_bar: np.ndarray
+    name: str = "model"
+    h_rows: int = 0
+
+    @property
+    def nx(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def nu(self) -> int:
+        return self.B.shape[1]
+
+    @property
+    def W(self) -> np.ndarray:
+        """``[[Q, S], [Sᵀ, R]]``."""
+        return np.block([[self.Q, self.S], [self.S.T, self.R]])
+
+    @property
+    def w(self) -> np.ndarray:
+        """``[q; r]``."""
+        return np.concatenate([self.q, self.r])
+
+    def terminal_cost(self, scheme: "Scheme | str") -> tuple[np.ndarray, np.ndarray]:
+        """``(P_N, p_N) = (V_f,xx, V_f,x)`` of a scheme: zero, or ``(0, λ̄)`` for (iii)."""
+        s = as_scheme(scheme)
+        PN = np.zeros((self.nx, self.nx))
+        pN = self.lam_bar.copy() if s is Scheme.LINEAR_PENALTY else np.zeros(self.nx)
+        return PN, pN
+
+
+def linearize(prob: EconomicOCP, steady_state: SteadyState) -> LQApproximation:
+    """Jacobians and Lagrangian Hessian at the SOP optimum, by CasADi's AD.
+
+    Parameters
+    ----------
+    prob : EconomicOCP
+    steady_state : SteadyState
+        Must be a successful solve.
+
+    Returns
+    -------
+    LQApproximation
+
+    Notes
+    -----
+    With ``z = [x; u]`` and ``L̄(z, λ, μ) = ℓ(z) + λᵀ(f(z) - x) + μᵀ g(z)``:
+    ``A = f_x``, ``B = f_u``, ``C = g_x``, ``D = g_u``,
+    ``W = ∇²_{zz} L̄(z̄, λ̄, μ̄)``, ``q = ℓ_x``, ``r = ℓ_u`` at ``z̄``
+    (paper, eq. lqr_ocp).  The bound rows of ``g`` are linear, so only
+    ``ℓ``, ``f`` and ``h`` contribute to ``W``.
+    """
+    if not steady_state.success:
+        raise ModelError(
+            f"cannot linearize at a failed steady-state solve ({steady_state.status})"
+        )
+    nx, nu = prob.nx, prob.nu
+    z = ca.SX.sym("z", nx + nu)
+    lam = ca.SX.sym("lam", nx)
+    mu = ca.SX.sym("mu", prob.ng)
+    x, u = z[:nx], z[nx:]
+    ell = prob.ell(x, u)
+    fx = prob.f(x, u)
+    g = prob.g(x, u)
+    Lbar = ell + ca.dot(lam, fx - x) + ca.dot(mu, g)
+    fun = ca.Function(
+        "lq", [z, lam, mu],
+        [ca.jacobian(fx, z), ca.jacobian(g, z), ca.hessian(Lbar, z)[0], ca.gradient(ell, z), g],
+    )
+    zb = np.concatenate([steady_state.x, steady_state.u])
+    J, G, H, grad, gb = (np.array(v, dtype=float) for v in fun(zb, steady_state.lam, steady_state.mu))
+    H = 0.5 * (H + H.T)
+    grad = grad.reshape(-1)
+    return LQApproximation(
+        A=J[:, :nx], B=J[:, nx:], C=G[:, :nx], D=G[:, nx:],
+        Q=H[:nx, :nx], S=H[:nx, nx:], R=H[nx:, nx:], q=grad[:nx], r=grad[nx:],
+        g_bar=gb.reshape(-1), x_bar=steady_state.x.copy(), u_bar=steady_state.u.copy(),
+        lam_bar=steady_state.lam.copy(), mu_bar=steady_state.mu.copy(), name=prob.name,
+        h_rows=prob.nh,
+    )
+
+
+def lq_model(lqa: LQApproximation) -> EconomicOCP:
+    """The LQ-OCP's model as an :class:`EconomicOCP` in absolute coordinates.
+
+    Notes
+    -----
+    ``f(x,u) = x̄ + A Δx + B Δu``, ``ℓ = ½ Δzᵀ W Δz + wᵀ Δz`` and
+    ``h(x,u) = ḡ_h + C_h Δx + D_h Δu`` for the user-constraint rows; the
+    box bounds are those of the original model (the bound rows of ``g`` are
+    linear already).  Its Euler–Lagrange equations are those of the LQ-OCP,
+    so :func:`lqempc.structure.euler_lagrange_residuals` checks LQ
+    solutions too, and :func:`lqempc.solve_ocp` on it gives an independent
+    (Ipopt) solution of the LQ-OCP.
+    """
+    nx, nu, nh = lqa.nx, lqa.nu, lqa.h_rows
+    A, B, W, w = lqa.A, lqa.B, lqa.W, lqa.w
+    xb, ub = lqa.x_bar, lqa.u_bar
+    Ch, Dh, gh = lqa.C[lqa.C.shape[0] - nh:], lqa.D[lqa.D.shape[0] - nh:], lqa.g_bar[lqa.g_bar.size - nh:]
+    ng_b = 2 * nx + 2 * nu
+    # recover the bounds from the bound rows: row x<=ub reads Δx + (x̄ - ub) <= 0
+    xub = xb - lqa.g_bar[:nx]
+    xlb = xb + lqa.g_bar[nx:2 * nx]
+    uub = ub - lqa.g_bar[2 * nx:2 * nx + nu]
+    ulb = ub + lqa.g_bar[2 * nx + nu:ng_b]
+
+    def dynamics(x, u):
+        return xb + ca.mtimes(A, x - xb) + ca.mtimes(B, u - ub)
+
+    def stage_cost(x, u):
+        dz = ca.vertcat(x - xb, u - ub)
+        return 0.5 * ca.mtimes([dz.T, W, dz]) + ca.mtimes(w.reshape(1, -1), dz)
+
+    cons = None
+    if nh:
+        def cons(x, u):
+            return gh + ca.mtimes(Ch, x - xb) + ca.mtimes(Dh, u - ub)
+
+    return EconomicOCP(dynamics, stage_cost, nx, nu, x_bounds=(xlb, xub), u_bounds=(ulb, uub),
+                       constraints=cons, name=f"LQ({lqa.name})")

@@ -1,0 +1,12 @@
+"""Built-in models.
+
+``cstr`` is the paper's reactor (eq. ex_nonlin, with its sign corrected);
+``lq_example`` is a linear-quadratic model with an indefinite Hessian whose
+steady state and LQ approximation are known in closed form;
+``bound_active`` has its optimal steady state on an input bound.
+"""
+
+from .cstr import cstr
+from .examples import bound_active, lq_example
+
+__all__ = ["cstr", "lq_example", "bound_active"]

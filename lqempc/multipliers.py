@@ -1,0 +1,28 @@
+"""The one place where solver multipliers are mapped to lqempc's convention.
+
+lqempc's Lagrangian (DESIGN, eq. L) is ``ℓ + λ_{k+1}ᵀ(f - x_{k+1}) +
+λ_0ᵀ(x̂ - x_0) + μᵀ g`` with the stacked ``g`` of :class:`EconomicOCP`.
+CasADi's is ``f + lam_gᵀ g + lam_xᵀ x`` with ``lam_x > 0`` at an active
+upper bound and ``< 0`` at an active lower bound; OSQP's is
+``½xᵀPx + qᵀx + yᵀAx`` with the same sign rule; Clarabel's is
+``½xᵀPx + qᵀx + zᵀ(Ax - b)`` with ``z >= 0`` on the non-negative cone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["bound_multipliers", "split_two_sided"]
+
+
+def split_two_sided(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Split a two-sided multiplier (``> 0`` upper active, ``< 0`` lower) into ``(μ_ub, μ_lb) >= 0``."""
+    y = np.asarray(y, dtype=float)
+    return np.maximum(y, 0.0), np.maximum(-y, 0.0)
+
+
+def bound_multipliers(lam_x: np.ndarray, lam_u: np.ndarray) -> np.ndarray:
+    """Rows ``[x<=ub, x>=lb, u<=ub, u>=lb]`` of ``μ`` from two-sided bound multipliers."""
+    xu, xl = split_two_sided(lam_x)
+    uu, ul = split_two_sided(lam_u)
+    return np.concatenate([xu, xl, uu, ul])

@@ -1,0 +1,274 @@
+"""The economic optimal control problem (eq. original_ocp) and its schemes.
+
+An :class:`EconomicOCP` holds the model parts that the paper's OCP needs:
+dynamics ``f``, stage cost ``ℓ``, box bounds and optional path constraints
+``h(x, u) <= 0``.  Together, bounds and ``h`` form the constraint function
+``g`` of eq. (Zset); :meth:`EconomicOCP.g_names` gives the fixed ordering of
+its rows that every multiplier array ``mu`` in lqempc follows.
+"""
+
+from __future__ import annotations
+
+import enum
+import numbers
+from dataclasses import dataclass
+from typing import Callable, Optional, Sequence
+
+import casadi as ca
+import numpy as np
+
+from .exceptions import ModelError
+
+__all__ = ["EconomicOCP", "Scheme", "as_scheme", "check_horizon", "check_state"]
+
+
+class Scheme(str, enum.Enum):
+    """The three terminal schemes compared by the paper.
+
+    ``TERMINAL_EQUALITY`` is (i) ``V_f = 0, X_f = {x̄}``; ``FREE`` is (ii)
+    ``V_f = 0, X_f = R^nx``; ``LINEAR_PENALTY`` is (iii) ``V_f = λ̄ᵀx``.
+    The values are the paper's labels ``"i"``, ``"ii"``, ``"iii"``.
+    """
+
+    TERMINAL_EQUALITY = "i"
+    FREE = "ii"
+    LINEAR_PENALTY = "iii"
+
+    def __str__(self) -> str:  # "i", not "Scheme.TERMINAL_EQUALITY"
+        return self.value
+
+
+def as_scheme(scheme: "Scheme | str") -> Scheme:
+    """Return ``scheme`` as a :class:`Scheme`, accepting ``"i"``, ``"ii"``, ``"iii"``.
+
+    Raises
+    ------
+    ModelError
+        For anything else.
+    """
+    if isinstance(scheme, Scheme):
+        return scheme
+    if isinstance(scheme, str):
+        key = scheme.strip()
+        for s in Scheme:
+            if key == s.value or key.upper() == s.name:
+                return s
+    raise ModelError(
+        f"unknown scheme {scheme!r}: expected one of 'i', 'ii', 'iii' or a lqempc.Scheme"
+    )
+
+
+def check_horizon(N: object, name: str = "N") -> int:
+    """Return ``N`` as an ``int`` if it is a positive integer, else raise ``ModelError``."""
+    if isinstance(N, bool) or not isinstance(N, numbers.Integral) or int(N) < 1:
+        raise ModelError(f"{name} must be a positive integer, got {N!r}")
+    return int(N)
+
+
+def _as_vector(value: object, n: int, what: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{what} must be numeric, got {value!r}") from exc
+    if arr.size == 1 and n > 1:
+        arr = np.full(n, float(arr[0]))
+    if arr.shape != (n,):
+        raise ModelError(f"{what} must have length {n}, got shape {np.shape(value)}")
+    if np.isnan(arr).any():
+        raise ModelError(f"{what} contains NaN: {arr}")
+    return arr
+
+
+def _bounds(bounds: object, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
+    if bounds is None:
+        return np.full(n, -np.inf), np.full(n, np.inf)
+    try:
+        lb, ub = bounds  # type: ignore[misc]
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{what} must be a pair (lb, ub), got {bounds!r}") from exc
+    lb = _as_vector(lb, n, f"{what} lower bound")
+    ub = _as_vector(ub, n, f"{what} upper bound")
+    bad = np.nonzero(lb > ub)[0]
+    if bad.size:
+        raise ModelError(
+            f"{what}: lower bound exceeds upper bound at index {bad.tolist()} "
+            f"(lb={lb[bad].tolist()}, ub={ub[bad].tolist()})"
+        )
+    return lb, ub
+
+
+@dataclass(frozen=True, eq=False)
+class EconomicOCP:
+    """An economic OCP: dynamics, stage cost, bounds and path constraints.
+
+    Parameters
+    ----------
+    dynamics : callable
+        ``f(x, u) -> x_next``, evaluated on CasADi symbols of shapes
+        ``(nx, 1)`` and ``(nu, 1)``; must return ``nx`` entries.
+    stage_cost : callable
+        ``ℓ(x, u) -> scalar``.
+    nx, nu : int
+        State and input dimensions (at least 1).
+    x_bounds, u_bounds : pair of array_like, optional
+        ``(lb, ub)``; infinite entries are allowed, NaN is not, ``lb <= ub``.
+    constraints : callable, optional
+        ``h(x, u) -> g`` with ``g <= 0`` (a column of any length).
+    name : str
+        A label used in reports.
+
+    Notes
+    -----
+    The constraint function of eq. (Zset) is stacked as
+
+    .. math:: g(x,u) = [x - x_{ub};\\; x_{lb} - x;\\; u - u_{ub};\\; u_{lb} - u;\\; h(x,u)] \\le 0,
+
+    so ``g_x^T μ = μ_{x,ub} - μ_{x,lb} + h_x^T μ_h``.  Rows of infinite bounds
+    are kept (their multiplier is always 0) so that every ``mu`` array has
+    the same length ``ng = 2 nx + 2 nu + nh``.
+    """
+
+    dynamics: Callable
+    stage_cost: Callable
+    nx: int
+    nu: int
+    x_bounds: Optional[tuple] = None
+    u_bounds: Optional[tuple] = None
+    constraints: Optional[Callable] = None
+    name: str = "model"
+
+    def __post_init__(self) -> None:
+        for attr in ("nx", "nu"):
+            v = getattr(self, attr)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1:
+                raise ModelError(f"{attr} must be an integer >= 1, got {v!r}")
+        for attr in ("dynamics", "stage_cost"):
+            if not callable(getattr(self, attr)):
+                raise ModelError(f"{attr} must be callable f(x, u), got {getattr(self, attr)!r}")
+        if self.constraints is not None and not callable(self.constraints):
+            raise ModelError(f"constraints must be callable h(x, u) or None, got {self.constraints!r}")
+        xlb, xub = _bounds(self.x_bounds, self.nx, "x_bounds")
+        ulb, uub = _bounds(self.u_bounds, self.nu, "u_bounds")
+        object.__setattr__(self, "_xlb", xlb)
+        object.__setattr__(self, "_xub", xub)
+        object.__setattr__(self, "_ulb", ulb)
+        object.__setattr__(self, "_uub", uub)
+        x = ca.SX.sym("x", self.nx)
+        u = ca.SX.sym("u", self.nu)
+        f = self._evaluate("dynamics", self.dynamics, x, u, self.nx)
+        ell = self._evaluate("stage_cost", self.stage_cost, x, u, 1)
+        if self.constraints is not None:
+            h = self._evaluate("constraints", self.constraints, x, u, None)
+        else:
+            h = ca.SX(0, 1)
+        object.__setattr__(self, "nh", int(h.shape[0]))
+        object.__setattr__(self, "_f", ca.Function("f", [x, u], [f], ["x", "u"], ["xf"]))
+        object.__setattr__(self, "_l", ca.Function("l", [x, u], [ell], ["x", "u"], ["l"]))
+        object.__setattr__(self, "_h", ca.Function("h", [x, u], [h], ["x", "u"], ["h"]))
+
+    @staticmethod
+    def _evaluate(part: str, fun: Callable, x, u, n: Optional[int]):
+        try:
+            out = fun(x, u)
+        except Exception as exc:  # user code: report which part failed
+            raise ModelError(f"{part}(x, u) failed on CasADi symbols: {type(exc).__name__}: {exc}") from exc
+        try:
+            if isinstance(out, (list, tuple)):
+                out = ca.vertcat(*out)
+            out = ca.SX(out) if not isinstance(out, ca.SX) else out
+        except Exception as exc:
+            raise ModelError(f"{part}(x, u) must return a CasADi expression, got {type(out).__name__}") from exc
+        if out.shape[1] != 1 and out.shape[0] == 1:
+            out = out.T
+        if out.shape[1] != 1:
+            raise ModelError(f"{part}(x, u) must return a column, got shape {out.shape}")
+        if n is not None and out.shape[0] != n:
+            raise ModelError(f"{part}(x, u) must return {n} entries, got shape {out.shape}")
+        return out
+
+    # -- bounds ---------------------------------------------------------
+    @property
+    def x_lb(self) -> np.ndarray:
+        return self._xlb.copy()
+
+    @property
+    def x_ub(self) -> np.ndarray:
+        return self._xub.copy()
+
+    @property
+    def u_lb(self) -> np.ndarray:
+        return self._ulb.copy()
+
+    @property
+    def u_ub(self) -> np.ndarray:
+        return self._uub.copy()
+
+    # -- CasADi functions of the model (built once) ----------------------
+    @property
+    def f(self) -> ca.Function:
+        """CasADi function ``f(x, u)``."""
+        return self._f
+
+    @property
+    def ell(self) -> ca.Function:
+        """CasADi function ``ℓ(x, u)``."""
+        return self._l
+
+    @property
+    def h(self) -> ca.Function:
+        """CasADi function of the user path constraints ``h(x, u) <= 0``."""
+        return self._h
+
+    @property
+    def ng(self) -> int:
+        """Number of rows of the stacked constraint function ``g``."""
+        return 2 * self.nx + 2 * self.nu + self.nh
+
+    def g_names(self) -> list[str]:
+        """Labels of the rows of ``g`` in lqempc's fixed order."""
+        return (
+            [f"x[{i}] <= ub" for i in range(self.nx)]
+            + [f"x[{i}] >= lb" for i in range(self.nx)]
+            + [f"u[{i}] <= ub" for i in range(self.nu)]
+            + [f"u[{i}] >= lb" for i in range(self.nu)]
+            + [f"h[{i}] <= 0" for i in range(self.nh)]
+        )
+
+    def g(self, x, u):
+        """The stacked constraint function ``g(x, u)`` (CasADi or numeric)."""
+        return ca.vertcat(
+            x - self._xub, self._xlb - x, u - self._uub, self._ulb - u, self._h(x, u)
+        )
+
+    def replace(self, **changes) -> "EconomicOCP":
+        """Return a copy with some constructor arguments changed."""
+        kw = dict(
+            dynamics=self.dynamics, stage_cost=self.stage_cost, nx=self.nx, nu=self.nu,
+            x_bounds=self.x_bounds, u_bounds=self.u_bounds,
+            constraints=self.constraints, name=self.name,
+        )
+        kw.update(changes)
+        return EconomicOCP(**kw)
+
+    def __repr__(self) -> str:
+        return f"EconomicOCP(name={self.name!r}, nx={self.nx}, nu={self.nu}, nh={self.nh})"
+
+
+def check_state(prob: EconomicOCP, x0: object, name: str = "x0") -> np.ndarray:
+    """Validate an initial state: shape ``(nx,)``, finite, inside the state bounds."""
+    try:
+        arr = np.asarray(x0, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{name} must be numeric with {prob.nx} entries, got {x0!r}") from exc
+    if arr.size != prob.nx or arr.ndim > 2 or (arr.ndim == 2 and 1 not in arr.shape):
+        raise ModelError(f"{name} must have shape ({prob.nx},), got shape {arr.shape}")
+    arr = arr.reshape(-1)
+    if not np.all(np.isfinite(arr)):
+        raise ModelError(f"{name} must be finite, got {arr.tolist()}")
+    out = (arr < prob._xlb - 1e-12) | (arr > prob._xub + 1e-12)
+    if out.any():
+        raise ModelError(
+            f"{name} = {arr.tolist()} lies outside the state bounds "
+            f"[{prob._xlb.tolist()}, {prob._xub.tolist()}] at index {np.nonzero(out)[0].tolist()}"
+        )
+    return arr

@@ -1,0 +1,113 @@
+"""Structure of the optimality conditions: discrete Euler–Lagrange equations (eq. NCO).
+
+The residuals here are computed from an :class:`OCPSolution`'s trajectories
+and the model's derivatives only, independently of any solver's internal
+ordering or sign convention.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import casadi as ca
+import numpy as np
+
+from .problem import EconomicOCP, Scheme, as_scheme
+
+__all__ = ["euler_lagrange_residuals", "max_residual"]
+
+
+def _derivative_function(prob: EconomicOCP) -> ca.Function:
+    x = ca.SX.sym("x", prob.nx)
+    u = ca.SX.sym("u", prob.nu)
+    f = prob.f(x, u)
+    ell = prob.ell(x, u)
+    g = prob.g(x, u)
+    return ca.Function("nco", [x, u], [f, ca.jacobian(f, x), ca.jacobian(f, u), ca.gradient(ell, x),
+                                       ca.gradient(ell, u), g, ca.jacobian(g, x), ca.jacobian(g, u)])
+
+
+def euler_lagrange_residuals(prob: EconomicOCP, sol, scheme, x0, *, x_bar=None, lam_bar=None,
+                             u_terminal: Optional[np.ndarray] = None) -> dict:
+    """Residuals of the discrete Euler–Lagrange equations and the rest of the KKT conditions.
+
+    Parameters
+    ----------
+    prob : EconomicOCP
+        The model whose OCP ``sol`` solves (use :func:`lqempc.lq.lq_model` for an LQ-OCP).
+    sol : OCPSolution
+    scheme : Scheme or str
+    x0 : array_like
+        The initial state ``x̂`` of the solve.
+    x_bar, lam_bar : array_like
+        Steady state (scheme i) and ``λ̄`` (scheme iii).
+
+    Returns
+    -------
+    dict of ndarray
+        ``initial`` (``x̂ - x_0``), ``dynamics`` (``f - x_{k+1}``), ``adjoint``
+        (``λ_k - f_xᵀλ_{k+1} - ℓ_x - g_xᵀμ_k``), ``stationarity_u``
+        (``f_uᵀλ_{k+1} + ℓ_u + g_uᵀμ_k``), ``terminal_adjoint``
+        (``λ_N - ∇V_f - g_xᵀμ_N``; in scheme (i) ``λ_N - ν - g_xᵀμ_N``),
+        ``terminal_state`` (``x_N - x̄``, scheme i), ``primal_infeasibility``
+        (``max(g, 0)``), ``dual_infeasibility`` (``max(-μ, 0)``),
+        ``complementarity`` (``μ ∘ g``).
+
+    Notes
+    -----
+    Eq. NCO with the boundary conditions of eq. NCO_bnd, written with the
+    DESIGN convention (``λ_{k+1}`` multiplies ``f(x_k,u_k) - x_{k+1}``), so
+    the control condition pairs ``f_u`` with ``λ_{k+1}``.  Rows of ``g``
+    belonging to ``x_0`` are excluded (``x_0`` is fixed) and at ``k = N`` the
+    input rows refer to the auxiliary ``u_N`` (zero rows without ``h``).
+    """
+    s = as_scheme(scheme)
+    fun = _derivative_function(prob)
+    N, nx, nu = sol.u.shape[0], prob.nx, prob.nu
+    X, U, lam, mu = sol.x, sol.u, sol.lam, sol.mu
+    x0 = np.asarray(x0, float).reshape(-1)
+    res = {"initial": x0 - X[0], "dynamics": [], "adjoint": [], "stationarity_u": [],
+           "primal_infeasibility": [], "complementarity": []}
+    for k in range(N):
+        f, fx, fu, lx, lu, g, gx, gu = (np.array(v, float) for v in fun(X[k], U[k]))
+        gmask = np.ones(prob.ng, bool)
+        if k == 0:
+            gmask[: 2 * nx] = False  # x_0 is fixed: its bounds are not constraints
+        m = np.where(gmask, mu[k], 0.0)
+        res["dynamics"].append(f.reshape(-1) - X[k + 1])
+        res["adjoint"].append(lam[k] - fx.T @ lam[k + 1] - lx.reshape(-1) - gx.T @ m)
+        res["stationarity_u"].append(fu.T @ lam[k + 1] + lu.reshape(-1) + gu.T @ m)
+        gk = np.where(gmask, g.reshape(-1), -np.inf)
+        res["primal_infeasibility"].append(np.maximum(gk, 0.0))
+        res["complementarity"].append(_complementarity(m, np.where(gmask, g.reshape(-1), -np.inf)))
+    uN = sol.u_terminal if sol.u_terminal is not None else (u_terminal if u_terminal is not None else U[-1])
+    *_, gN, gxN, guN = (np.array(v, float) for v in fun(X[N], uN))
+    gN = gN.reshape(-1)
+    mN = mu[N].copy()
+    if prob.nh == 0:
+        mN[2 * nx: 2 * nx + 2 * nu] = 0.0  # no u_N without h
+        gN[2 * nx: 2 * nx + 2 * nu] = -np.inf
+    term = lam[N] - gxN.T @ mN
+    if s is Scheme.LINEAR_PENALTY:
+        term = term - np.asarray(lam_bar, float)
+    elif s is Scheme.TERMINAL_EQUALITY:
+        term = term - (sol.terminal_multiplier if sol.terminal_multiplier is not None else 0.0)
+        res["terminal_state"] = X[N] - np.asarray(x_bar, float)
+    res["terminal_adjoint"] = term
+    res["primal_infeasibility"].append(np.maximum(gN, 0.0))
+    res["complementarity"].append(_complementarity(mN, gN))
+    res["dual_infeasibility"] = np.maximum(-mu, 0.0)
+    return {k: np.asarray(v, float) for k, v in res.items()}
+
+
+def _complementarity(mu: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """``μ ∘ g`` with rows of infinite bounds (``g = -inf``) counted as 0."""
+    out = np.zeros_like(mu)
+    fin = np.isfinite(g)
+    out[fin] = mu[fin] * g[fin]
+    return out
+
+
+def max_residual(res: dict) -> float:
+    """Largest absolute entry over all residual arrays."""
+    return max(float(np.max(np.abs(v))) if np.size(v) else 0.0 for v in res.values())

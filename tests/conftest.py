@@ -1,0 +1,35 @@
+import numpy as np
+import pytest
+
+import lqempc as lq
+
+
+@pytest.fixture(scope="session")
+def cstr():
+    return lq.models.cstr()
+
+
+@pytest.fixture(scope="session")
+def cstr_ss(cstr):
+    return lq.solve_steady_state(cstr)
+
+
+@pytest.fixture(scope="session")
+def lqex():
+    return lq.models.lq_example()
+
+
+@pytest.fixture(scope="session")
+def lqex_ss(lqex):
+    return lq.solve_steady_state(lqex)
+
+
+def lq_example_closed_form():
+    """Steady state of models.lq_example from its linear KKT system (numpy only)."""
+    d = lq.models.examples.LQ_EXAMPLE_DATA
+    A, B, H, h = d["A"], d["B"], d["H"], d["h"]
+    nx, nu = B.shape
+    E = np.hstack([A - np.eye(nx), B])  # (A - I) x + B u = 0
+    K = np.block([[H, E.T], [E, np.zeros((nx, nx))]])
+    sol = np.linalg.solve(K, np.concatenate([-h, np.zeros(nx)]))
+    return sol[:nx], sol[nx:nx + nu], sol[nx + nu:]

@@ -1,0 +1,154 @@
+import numpy as np
+import pytest
+
+import lqempc as lq
+from lqempc import ModelError, Scheme
+from lqempc.ocp import _Layout
+from lqempc.structure import euler_lagrange_residuals, max_residual
+
+KKT_TOL = 1e-7  # Ipopt runs with tol 1e-10; residuals are checked at 1e-7 ...
+
+
+def relative_residual(res, sol):
+    """... relative to the multipliers' size: in scheme (i) the reactor's LICQ fails
+    (uncontrollable mode along [1, 1]) and Ipopt's multipliers grow without bound
+    along it, so the unscaled residual carries that magnitude (Ipopt scales its
+    own dual residual the same way)."""
+    scale = 1.0 + max(np.abs(sol.lam).max(), np.abs(sol.mu).max())
+    return max_residual(res) / scale
+
+
+def test_layout_roundtrip():
+    L = _Layout(nx=2, nu=1, nh=1, N=3, terminal_equality=True)
+    X = np.arange(8.0).reshape(4, 2)
+    U = np.arange(3.0).reshape(3, 1) + 100
+    w = L.pack(X, U, np.array([7.0]))
+    X2, U2, uN = L.unpack(w)
+    np.testing.assert_array_equal(X2, X)
+    np.testing.assert_array_equal(U2, U)
+    np.testing.assert_array_equal(uN, [7.0])
+    assert L.ng == 2 + 3 * 2 + 4 * 1 + 2
+    lam_g = np.arange(L.ng, dtype=float)
+    lam, mu, nu_t = L.multipliers(lam_g, np.zeros(L.nw))
+    np.testing.assert_array_equal(lam.ravel(), lam_g[:8])
+    np.testing.assert_array_equal(mu[:, -1], lam_g[8:12])
+    np.testing.assert_array_equal(nu_t, lam_g[12:])
+
+
+@pytest.mark.parametrize("scheme, x0", [("i", [0.3, 0.7]), ("ii", [0.2, 0.8]), ("iii", [0.2, 0.8]),
+                                        ("ii", [0.9, 0.05]), ("iii", [0.05, 0.05])])
+@pytest.mark.parametrize("N", [5, 12])
+def test_euler_lagrange_residuals(cstr, cstr_ss, scheme, x0, N):
+    sol = lq.solve_ocp(cstr, x0, N, scheme, steady_state=cstr_ss)
+    assert sol.success, sol.message
+    assert sol.x.shape == (N + 1, 2) and sol.u.shape == (N, 1) and sol.lam.shape == (N + 1, 2)
+    assert sol.mu.shape == (N + 1, cstr.ng) and sol.solver == "ipopt" and sol.solve_time > 0
+    res = euler_lagrange_residuals(cstr, sol, scheme, x0, x_bar=cstr_ss.x, lam_bar=cstr_ss.lam)
+    assert relative_residual(res, sol) < KKT_TOL, {k: float(np.abs(v).max()) for k, v in res.items()}
+
+
+def test_residuals_detect_wrong_sign(cstr, cstr_ss):
+    """The residual check can fail: flipping λ breaks the adjoint equation."""
+    import dataclasses
+
+    sol = lq.solve_ocp(cstr, [0.2, 0.8], 6, "iii", steady_state=cstr_ss)
+    bad = dataclasses.replace(sol, lam=-sol.lam)
+    res = euler_lagrange_residuals(cstr, bad, "iii", [0.2, 0.8], lam_bar=cstr_ss.lam)
+    assert max_residual(res) > 1.0
+
+
+@pytest.mark.parametrize("scheme", ["i", "ii", "iii"])
+def test_active_bound_multipliers(scheme):
+    """bound_active: from x̄ in scheme (iii) the input stays on its bound with μ = μ̄ = 3."""
+    prob = lq.models.bound_active(0.5)
+    ss = lq.solve_steady_state(prob)
+    x0 = [3.0]
+    sol = lq.solve_ocp(prob, x0, 6, scheme, ss)
+    assert sol.success
+    res = euler_lagrange_residuals(prob, sol, scheme, x0, x_bar=ss.x, lam_bar=ss.lam)
+    assert relative_residual(res, sol) < KKT_TOL
+    k = prob.g_names().index("u[0] <= ub")
+    assert np.any(sol.mu[:-1, k] > 1e-3) and np.all(sol.u <= 0.5 + 1e-8)
+    if scheme == "iii":
+        sol = lq.solve_ocp(prob, ss.x, 6, scheme, ss)
+        np.testing.assert_allclose(sol.u, 0.5, atol=1e-6)
+        np.testing.assert_allclose(sol.mu[:-1, k], 3.0, atol=1e-5)
+        np.testing.assert_allclose(sol.lam, -4.0, atol=1e-5)
+
+
+def test_scheme_iii_at_steady_state_is_invariant(cstr, cstr_ss):
+    sol = lq.solve_ocp(cstr, cstr_ss.x, 10, Scheme.LINEAR_PENALTY, steady_state=cstr_ss)
+    assert sol.success
+    np.testing.assert_allclose(sol.u, 12.0, atol=1e-6)
+    np.testing.assert_allclose(sol.lam, np.tile([-100.0, -200.0], (11, 1)), atol=1e-5)
+
+
+def test_scheme_ii_at_steady_state_leaves_it(cstr, cstr_ss):
+    sol = lq.solve_ocp(cstr, cstr_ss.x, 10, "ii", steady_state=cstr_ss)
+    assert sol.success
+    np.testing.assert_allclose(sol.lam[-1], 0.0, atol=1e-8)
+    assert abs(sol.u[0, 0] - 12.0) > 1e-2
+
+
+def test_scheme_i_at_steady_state_keeps_u(cstr, cstr_ss):
+    """u stays at ū; λ is unique only up to the unobservable direction [1, 1]."""
+    sol = lq.solve_ocp(cstr, cstr_ss.x, 10, "i", steady_state=cstr_ss)
+    assert sol.success
+    np.testing.assert_allclose(sol.u, 12.0, atol=1e-6)
+    d = sol.lam - cstr_ss.lam
+    np.testing.assert_allclose(d[:, 0], d[:, 1], atol=1e-5)  # λ - λ̄ ∥ [1, 1]
+
+
+def test_infeasible_terminal_equality(cstr, cstr_ss):
+    """x_A + x_B - 1 contracts by (1 - 0.01 u) >= 0.8 per step and never reaches 0."""
+    sol = lq.solve_ocp(cstr, [0.2, 0.2], 8, "i", steady_state=cstr_ss)
+    assert not sol.success and sol.status and "failed" in sol.message
+    with pytest.raises(lq.SolverError, match="scheme i") as err:
+        lq.solve_ocp(cstr, [0.2, 0.2], 8, "i", steady_state=cstr_ss, raise_on_failure=True)
+    assert err.value.status == sol.status
+
+
+def test_solver_reuse_and_warm_start(cstr, cstr_ss):
+    s = lq.OCPSolver(cstr, 15, "iii", cstr_ss)
+    a = s.solve([0.3, 0.4])
+    b = s.solve([0.3, 0.4], warm_start=a)
+    assert a.success and b.success
+    np.testing.assert_allclose(a.u, b.u, atol=1e-7)
+    c = s.solve([0.6, 0.3])  # the same built NLP, another x̂
+    assert c.success and np.allclose(c.x[0], [0.6, 0.3])
+
+
+def test_general_model_with_constraints_and_terminal_u():
+    """A model with h(x, u) <= 0 gets an auxiliary u_N at k = N; KKT residuals still vanish."""
+    prob = lq.EconomicOCP(lambda x, u: 0.5 * x + u, lambda x, u: -x[0] + u[0] ** 2, 1, 1,
+                          x_bounds=([-5], [5]), u_bounds=([-5], [5]),
+                          constraints=lambda x, u: x[0] ** 2 + 0.1 * u[0] - 1)
+    ss = lq.solve_steady_state(prob)
+    for scheme in ("ii", "iii"):
+        sol = lq.solve_ocp(prob, [0.0], 8, scheme, ss)
+        assert sol.success and sol.u_terminal is not None
+        res = euler_lagrange_residuals(prob, sol, scheme, [0.0], lam_bar=ss.lam)
+        assert max_residual(res) < KKT_TOL
+        assert sol.mu[:, -1].max() > 1e-3  # h active somewhere
+
+
+@pytest.mark.parametrize("x0, match", [
+    ([0.5], r"x0 must have shape \(2,\)"),
+    ([0.5, np.nan], "x0 must be finite"),
+    ([0.5, 1.5], "outside the state bounds"),
+    ("ab", "x0 must be numeric"),
+])
+def test_bad_x0(cstr, cstr_ss, x0, match):
+    with pytest.raises(ModelError, match=match):
+        lq.solve_ocp(cstr, x0, 5, "ii", steady_state=cstr_ss)
+
+
+@pytest.mark.parametrize("N", [0, -3, 2.5, "10", True])
+def test_bad_horizon(cstr, cstr_ss, N):
+    with pytest.raises(ModelError, match="N must be a positive integer"):
+        lq.solve_ocp(cstr, [0.5, 0.5], N, "ii", steady_state=cstr_ss)
+
+
+def test_bad_scheme(cstr, cstr_ss):
+    with pytest.raises(ModelError, match="unknown scheme"):
+        lq.solve_ocp(cstr, [0.5, 0.5], 5, "iv", steady_state=cstr_ss)
