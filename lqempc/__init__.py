@@ -16,6 +16,10 @@ from .steady_state import SteadyState, solve_steady_state
 from .lq import LQApproximation, linearize, lq_model
 from .ocp import OCPSolution, OCPSolver, solve_ocp
 from .structure import euler_lagrange_residuals
+from .dissipativity import QuadraticStorage, quadratic_storage
+from .qp import LQOCPSolver, solve_lq_ocp
+from .compare import LQComparison, compare_lq_nl
+from . import plotting
 
 try:
     __version__ = _version("lqempc")
@@ -26,4 +30,6 @@ __all__ = [
     "EconomicOCP", "Scheme", "as_scheme", "models", "ModelError", "SolverError",
     "SteadyState", "solve_steady_state", "LQApproximation", "linearize", "lq_model",
     "OCPSolution", "OCPSolver", "solve_ocp", "euler_lagrange_residuals",
+    "QuadraticStorage", "quadratic_storage", "LQOCPSolver", "solve_lq_ocp", "LQComparison",
+    "compare_lq_nl", "plotting",
 ]

@@ -1,0 +1,154 @@
+"""LQ versus nonlinear primal-dual solutions: the numerical test of Assumption 3(iii)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .lq import LQApproximation, linearize
+from .ocp import OCPSolution, OCPSolver
+from .problem import EconomicOCP, Scheme, as_scheme, check_horizon
+from .qp import LQOCPSolver
+from .steady_state import SteadyState, solve_steady_state
+
+__all__ = ["LQComparison", "compare_lq_nl", "default_directions", "fit_order"]
+
+QUANTITIES = ("x", "u", "lam")
+
+
+@dataclass(frozen=True)
+class LQComparison:
+    """Errors between LQ and nonlinear solutions at ``x̂ = x̄ + r d``.
+
+    Attributes
+    ----------
+    radii : ndarray
+        The radii ``r`` (decreasing).
+    errors : dict
+        ``x``, ``u``, ``lam`` (and ``mu``) → array over radii of the worst (over
+        directions that both problems solved) max-norm error over the whole
+        trajectory; NaN where no direction was solved.
+    order : dict
+        Fitted log-log slope of each error against ``r``.
+    scheme : Scheme
+    N : int
+    directions : ndarray
+        Unit directions ``d`` used (rows).
+    failures : list of dict
+        ``{radius, direction, problem, status}`` for every failed solve.
+    samples : list of dict
+        One entry per (radius, direction) with the per-quantity errors.
+    """
+
+    radii: np.ndarray
+    errors: dict
+    order: dict
+    scheme: Scheme
+    N: int
+    directions: np.ndarray
+    failures: list = field(default_factory=list)
+    samples: list = field(default_factory=list, repr=False)
+
+    def to_dict(self) -> dict:
+        return {"scheme": str(self.scheme), "N": self.N, "radii": self.radii.tolist(),
+                "errors": {k: [None if not np.isfinite(e) else float(e) for e in v]
+                           for k, v in self.errors.items()},
+                "order": {k: (None if not np.isfinite(v) else float(v)) for k, v in self.order.items()},
+                "directions": self.directions.tolist(), "failures": self.failures}
+
+
+def default_directions(nx: int) -> np.ndarray:
+    """Deterministic unit directions: ``±e_i`` and the normalised ``±(1, …, 1)``,
+    ``(1, -1, 1, …)``."""
+    d = [np.eye(nx)[i] * s for i in range(nx) for s in (1, -1)]
+    if nx > 1:
+        one = np.ones(nx) / np.sqrt(nx)
+        alt = np.array([(-1) ** i for i in range(nx)], float) / np.sqrt(nx)
+        d += [one, -one, alt, -alt]
+    return np.array(d)
+
+
+def fit_order(radii: np.ndarray, errors: np.ndarray, floor: float = 1e-9) -> float:
+    """Least-squares slope of ``log(error)`` against ``log(r)``.
+
+    Points with an error below ``floor`` (solver accuracy) or NaN are left out;
+    NaN when fewer than two points remain.
+    """
+    r = np.asarray(radii, float)
+    e = np.asarray(errors, float)
+    ok = np.isfinite(e) & (e > floor)
+    if ok.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(np.log(r[ok]), np.log(e[ok]), 1)[0])
+
+
+def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[SteadyState] = None, *,
+                  radii: Optional[Sequence[float]] = None, directions: Optional[np.ndarray] = None,
+                  solver: str = "clarabel", lqa: Optional[LQApproximation] = None) -> LQComparison:
+    """Compare LQ-OCP and nonlinear OCP solutions for shrinking ``|x̂ - x̄|``.
+
+    Parameters
+    ----------
+    prob : EconomicOCP
+    N : int
+    scheme : Scheme or str
+    steady_state : SteadyState, optional
+    radii : sequence of float, optional
+        Default: 8 radii from 10 % of the smallest finite state range down by
+        a factor 100, logarithmically spaced.
+    directions : array_like, optional
+        Rows are directions (normalised here); default :func:`default_directions`.
+    solver : {"clarabel", "osqp"}
+        QP solver of the LQ-OCP.
+
+    Returns
+    -------
+    LQComparison
+
+    Notes
+    -----
+    Assumption 3(iii) of the paper asks
+    ``‖ξ_LQ(x̂) - ξ(x̂)‖ = O(‖x̂ - x̄‖²)`` for ``ξ ∈ {x, u, λ, μ}``; the fitted
+    slope ``order`` estimates the exponent.  Initial states that leave the
+    state bounds are skipped; initial states for which either problem fails
+    (scheme (i) from states that cannot reach ``x̄``) are listed in
+    ``failures`` and left out of the errors.
+    """
+    N = check_horizon(N)
+    s = as_scheme(scheme)
+    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    lqa = lqa if lqa is not None else linearize(prob, ss)
+    span = prob.x_ub - prob.x_lb
+    span = span[np.isfinite(span)]
+    r0 = 0.1 * (float(span.min()) if span.size else 1.0)
+    radii = np.asarray(radii if radii is not None else np.geomspace(r0, r0 / 100, 8), float)
+    D = np.asarray(directions if directions is not None else default_directions(prob.nx), float)
+    D = D / np.linalg.norm(D, axis=1, keepdims=True)
+    nl = OCPSolver(prob, N, s, ss)
+    lqs = LQOCPSolver(lqa, N, s, solver)
+    keys = QUANTITIES + ("mu",)
+    errors = {k: np.full(radii.size, np.nan) for k in keys}
+    failures, samples = [], []
+    for i, r in enumerate(radii):
+        for d in D:
+            x0 = ss.x + r * d
+            if np.any(x0 < prob.x_lb) or np.any(x0 > prob.x_ub):
+                continue
+            a = nl.solve(x0)
+            b = lqs.solve(x0)
+            bad = [(name, sol) for name, sol in (("nonlinear", a), ("lq", b)) if not sol.success]
+            if bad:
+                for name, sol in bad:
+                    failures.append({"radius": float(r), "direction": d.tolist(), "problem": name,
+                                     "status": sol.status})
+                continue
+            e = {"x": np.abs(a.x - b.x).max(), "u": np.abs(a.u - b.u).max(),
+                 "lam": np.abs(a.lam - b.lam).max(), "mu": np.abs(a.mu - b.mu).max()}
+            samples.append({"radius": float(r), "direction": d.tolist(), **{k: float(v) for k, v in e.items()}})
+            for k in keys:
+                errors[k][i] = e[k] if np.isnan(errors[k][i]) else max(errors[k][i], e[k])
+    order = {k: fit_order(radii, errors[k]) for k in keys}
+    return LQComparison(radii=radii, errors=errors, order=order, scheme=s, N=N, directions=D,
+                        failures=failures, samples=samples)

@@ -1,0 +1,168 @@
+"""Figures (matplotlib, Agg backend when no display is set)."""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+
+__all__ = ["plot_lq_errors", "plot_lq_trajectories", "plot_adjoints", "plot_min_time",
+           "plot_deviation_fit"]
+
+_LABELS = {"x": r"$\|x_{LQ}-x\|_\infty$", "u": r"$\|u_{LQ}-u\|_\infty$",
+           "lam": r"$\|\lambda_{LQ}-\lambda\|_\infty$", "mu": r"$\|\mu_{LQ}-\mu\|_\infty$"}
+
+
+def _plt():
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        try:
+            matplotlib.use("Agg")
+        except Exception:  # pragma: no cover - a GUI backend already in use
+            pass
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_lq_errors(comparisons, ax=None):
+    """Error against radius on log-log axes with a reference slope 2.
+
+    Parameters
+    ----------
+    comparisons : LQComparison or sequence of them
+        One panel line per quantity and comparison.
+    """
+    plt = _plt()
+    comps = comparisons if isinstance(comparisons, (list, tuple)) else [comparisons]
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6, 4.2))
+    else:
+        fig = ax.figure
+    markers = {"x": "o", "u": "s", "lam": "^"}
+    styles = ["-", "--", ":"]
+    for ci, c in enumerate(comps):
+        for k, m in markers.items():
+            e = np.asarray(c.errors[k])
+            ok = np.isfinite(e) & (e > 0)
+            if ok.any():
+                ax.loglog(c.radii[ok], e[ok], styles[ci % 3], marker=m, ms=4,
+                          label=f"({c.scheme}) {_LABELS[k]}, slope {c.order[k]:.2f}")
+    r = comps[0].radii
+    ref = (r / r[0]) ** 2
+    ax.loglog(r, ref * 1e-3, "k-", lw=0.8, alpha=0.6, label=r"reference slope 2")
+    ax.set_xlabel(r"$\|\hat x - \bar x\|$")
+    ax.set_ylabel("max-norm error over the horizon")
+    ax.set_title(f"LQ-OCP vs nonlinear OCP, N = {comps[0].N}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return fig
+
+
+def plot_lq_trajectories(nl, lq, x_bar=None, u_bar=None, lam_bar=None, title: str = ""):
+    """LQ and nonlinear trajectories of ``x``, ``u``, ``λ`` overlaid for one ``x̂``."""
+    plt = _plt()
+    fig, axs = plt.subplots(1, 3, figsize=(11, 3.4))
+    k = np.arange(nl.x.shape[0])
+    for i in range(nl.x.shape[1]):
+        axs[0].plot(k, nl.x[:, i], "-", label=rf"$x_{{{i + 1}}}$ nonlinear")
+        axs[0].plot(k, lq.x[:, i], "--", label=rf"$x_{{{i + 1}}}$ LQ")
+    for i in range(nl.u.shape[1]):
+        axs[1].step(k[:-1], nl.u[:, i], where="post", label=rf"$u_{{{i + 1}}}$ nonlinear")
+        axs[1].step(k[:-1], lq.u[:, i], "--", where="post", label=rf"$u_{{{i + 1}}}$ LQ")
+    for i in range(nl.lam.shape[1]):
+        axs[2].plot(k, nl.lam[:, i], "-", label=rf"$\lambda_{{{i + 1}}}$ nonlinear")
+        axs[2].plot(k, lq.lam[:, i], "--", label=rf"$\lambda_{{{i + 1}}}$ LQ")
+    for ax, bar in zip(axs, (x_bar, u_bar, lam_bar)):
+        if bar is not None:
+            for v in np.atleast_1d(bar):
+                ax.axhline(v, color="grey", lw=0.6, ls=":")
+    for ax, name in zip(axs, (r"state $x_k$", r"input $u_k$", r"adjoint $\lambda_k$")):
+        ax.set_xlabel("k")
+        ax.set_ylabel(name)
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_adjoints(results: dict, lam_bar, u_bar):
+    """λ_k and u_k of the three schemes started at ``x̄``, with ``λ̄`` and ``ū`` drawn in.
+
+    Parameters
+    ----------
+    results : dict
+        ``scheme → OCPSolution`` (solved from ``x̂ = x̄``).
+    """
+    plt = _plt()
+    nx = len(lam_bar)
+    fig, axs = plt.subplots(1, nx + 1, figsize=(4 * (nx + 1), 3.4))
+    colors = {"i": "C0", "ii": "C1", "iii": "C2"}
+    for s, sol in results.items():
+        key = str(s)
+        k = np.arange(sol.lam.shape[0])
+        for i in range(nx):
+            axs[i].plot(k, sol.lam[:, i], "o-", ms=3, color=colors.get(key), label=f"scheme ({key})")
+        axs[nx].step(k[:-1], sol.u[:, 0], where="post", color=colors.get(key), label=f"scheme ({key})")
+    for i in range(nx):
+        axs[i].axhline(lam_bar[i], color="k", ls=":", label=rf"$\bar\lambda_{{{i + 1}}}$")
+        axs[i].set_ylabel(rf"$\lambda_{{k,{i + 1}}}$")
+    axs[nx].axhline(u_bar[0], color="k", ls=":", label=r"$\bar u$")
+    axs[nx].set_ylabel(r"$u_k$")
+    for ax in axs:
+        ax.set_xlabel("k")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(r"Open-loop solutions from $\hat x = \bar x$: adjoints and inputs")
+    fig.tight_layout()
+    return fig
+
+
+def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=("$x_A$", "$x_B$")):
+    """Figure 1 left: ``N_x̄⁰(x̂)`` over initial states; infeasible states marked."""
+    plt = _plt()
+    pts = np.asarray(points, float)
+    vals = np.array([np.nan if v is None else v for v in values], float)
+    fig, ax = plt.subplots(figsize=(5.2, 4.4))
+    feas = np.isfinite(vals)
+    if feas.any():
+        sc = ax.scatter(pts[feas, 0], pts[feas, 1], c=vals[feas], cmap="viridis", s=28, marker="s")
+        fig.colorbar(sc, ax=ax, label=r"$N^0_{\bar x}(\hat x)$")
+    if (~feas).any():
+        ax.scatter(pts[~feas, 0], pts[~feas, 1], marker="x", c="red", s=14,
+                   label=rf"infeasible for $N \leq {N_max}$")
+    if x_bar is not None:
+        ax.plot(*x_bar[:2], "k*", ms=10, label=r"$\bar x$")
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    ax.set_title(rf"Minimal horizon of scheme (i), $|x_N-\bar x|_\infty \leq {tol:.0e}$", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return fig
+
+
+def plot_deviation_fit(N_values, deviations, fit=None, paper=(7.6e-2, 0.29)):
+    """Figure 1 right: eventual deviation ρ against N for scheme (ii)."""
+    plt = _plt()
+    N = np.asarray(N_values, float)
+    d = np.asarray(deviations, float)
+    fig, ax = plt.subplots(figsize=(5.2, 4.0))
+    ax.semilogy(N, d, "o", label=r"computed $\rho(N)$")
+    grid = np.linspace(N.min(), N.max(), 100)
+    if fit is not None and np.isfinite(fit.get("c", np.nan)):
+        ax.semilogy(grid, fit["c"] * np.exp(-fit["a"] * grid), "-",
+                    label=rf"fit ${fit['c']:.2g}\,e^{{-{fit['a']:.2f}N}}$")
+    if paper is not None:
+        ax.semilogy(grid, paper[0] * np.exp(-paper[1] * grid), "k--",
+                    label=rf"paper ${paper[0]:.2g}\,e^{{-{paper[1]:.2f}N}}$")
+    ax.set_xlabel("horizon N")
+    ax.set_ylabel(r"eventual deviation $\rho = |x - \bar x|$")
+    ax.set_title("Scheme (ii): practical stability")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
