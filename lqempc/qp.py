@@ -149,7 +149,8 @@ class LQOCPSolver:
         self._A = sp.vstack(rows + [Ai]).tocsc()
         self._b_eq = np.concatenate(rhs)
         self._b_in = np.asarray(ib, float)
-        self._n_eq, self._n_in, self._imap = n_eq, count, imap
+        self._n_eq, self._n_in = n_eq, count
+        self._imap = (np.array([k for k, _ in imap], int), np.array([j for _, j in imap], int))
         self._H = sp.triu(H.tocsc()).tocsc()
         self._Hfull = H.tocsr()
         self._c = c
@@ -221,8 +222,7 @@ class LQOCPSolver:
         lam = lam_t - dX @ P.T  # λ_k = λ̃_k - P Δx_k (module docstring)
         ng = lqa.C.shape[0]
         mu = np.zeros((N + 1, ng))
-        for r, (k, j) in enumerate(self._imap):
-            mu[k, j] = max(mult[self._n_eq + r], 0.0)
+        mu[self._imap] = np.maximum(mult[self._n_eq:], 0.0)
         nu_t = mult[nx + N * nx:self._n_eq].copy() if self.scheme is Scheme.TERMINAL_EQUALITY else None
         # objective of the original (unrotated) LQ-OCP in deviation coordinates
         W, w = lqa.W, lqa.w
