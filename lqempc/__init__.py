@@ -19,6 +19,9 @@ from .structure import euler_lagrange_residuals
 from .dissipativity import QuadraticStorage, quadratic_storage
 from .qp import LQOCPSolver, solve_lq_ocp
 from .compare import LQComparison, compare_lq_nl
+from .assumptions import AssumptionReport, Check, check_assumptions
+from .invariance import InvarianceResult, adjoint_invariance
+from .turnpike import MultiplierEstimate, estimate_multiplier
 from . import plotting
 
 try:
@@ -31,5 +34,6 @@ __all__ = [
     "SteadyState", "solve_steady_state", "LQApproximation", "linearize", "lq_model",
     "OCPSolution", "OCPSolver", "solve_ocp", "euler_lagrange_residuals",
     "QuadraticStorage", "quadratic_storage", "LQOCPSolver", "solve_lq_ocp", "LQComparison",
-    "compare_lq_nl", "plotting",
+    "compare_lq_nl", "plotting", "AssumptionReport", "Check", "check_assumptions",
+    "InvarianceResult", "adjoint_invariance", "MultiplierEstimate", "estimate_multiplier",
 ]

@@ -70,12 +70,16 @@ def rotation_hessian(lqa: LQApproximation, P: np.ndarray) -> np.ndarray:
     return 0.5 * (W + W.T)
 
 
-def quadratic_storage(lqa: LQApproximation, *, p_bound: float = 1e4) -> QuadraticStorage:
-    """Find ``P`` maximising the margin ``t`` with ``W̃(P) ⪰ t I`` and ``P ⪰ 0``.
+def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float = 1e4) -> QuadraticStorage:
+    """Find ``P`` maximising the margin ``t`` with ``W̃(P) ⪰ t I`` (and ``P ⪰ 0``).
 
     Parameters
     ----------
     lqa : LQApproximation
+    psd : bool
+        Require ``P ⪰ 0``, which the rotated QP needs (its terminal Hessian is
+        ``P``).  Local strict dissipativity itself needs only a symmetric
+        ``P``: use ``psd=False`` to test it.
     p_bound : float
         Bound on the entries' size, ``-p_bound·I ⪯ P ⪯ p_bound·I`` keeps the SDP
         bounded; the margin is scale-free only up to it.
@@ -101,7 +105,9 @@ def quadratic_storage(lqa: LQApproximation, *, p_bound: float = 1e4) -> Quadrati
     Wt = lqa.W + M
     Wt = 0.5 * (Wt + Wt.T)
     n = Wt.shape[0]
-    cons = [Wt >> t * np.eye(n), P >> 0, P << p_bound * np.eye(nx), t <= 1.0]
+    cons = [Wt >> t * np.eye(n), P << p_bound * np.eye(nx), P >> -p_bound * np.eye(nx), t <= 1.0]
+    if psd:
+        cons.append(P >> 0)
     prob = cp.Problem(cp.Maximize(t), cons)
     try:
         prob.solve(solver=cp.CLARABEL)

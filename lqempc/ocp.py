@@ -192,7 +192,7 @@ class OCPSolver:
         inf = np.full(nx, np.inf)
         self._lbw = L.pack(np.vstack([-inf] + [prob.x_lb] * N), np.tile(prob.u_lb, (N, 1)), prob.u_lb)
         self._ubw = L.pack(np.vstack([inf] + [prob.x_ub] * N), np.tile(prob.u_ub, (N, 1)), prob.u_ub)
-        ipopt = {"print_level": 0, "sb": "yes", "tol": 1e-10, "max_iter": 500,
+        ipopt = {"print_level": 0, "sb": "yes", "tol": 1e-10, "max_iter": 500, "bound_relax_factor": 0.0,
                  "mu_strategy": "adaptive"}
         ipopt.update(ipopt_options or {})
         opts = {"ipopt": ipopt, "print_time": False, "error_on_fail": False}

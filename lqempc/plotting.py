@@ -90,7 +90,7 @@ def plot_lq_trajectories(nl, lq, x_bar=None, u_bar=None, lam_bar=None, title: st
     return fig
 
 
-def plot_adjoints(results: dict, lam_bar, u_bar):
+def plot_adjoints(results: dict, lam_bar, u_bar, note: str = ""):
     """λ_k and u_k of the three schemes started at ``x̄``, with ``λ̄`` and ``ū`` drawn in.
 
     Parameters
@@ -107,7 +107,8 @@ def plot_adjoints(results: dict, lam_bar, u_bar):
         k = np.arange(sol.lam.shape[0])
         for i in range(nx):
             axs[i].plot(k, sol.lam[:, i], "o-", ms=3, color=colors.get(key), label=f"scheme ({key})")
-        axs[nx].step(k[:-1], sol.u[:, 0], where="post", color=colors.get(key), label=f"scheme ({key})")
+        axs[nx].step(k, np.append(sol.u[:, 0], sol.u[-1, 0]), where="post", color=colors.get(key),
+                     label=f"scheme ({key})")
     for i in range(nx):
         axs[i].axhline(lam_bar[i], color="k", ls=":", label=rf"$\bar\lambda_{{{i + 1}}}$")
         axs[i].set_ylabel(rf"$\lambda_{{k,{i + 1}}}$")
@@ -118,7 +119,9 @@ def plot_adjoints(results: dict, lam_bar, u_bar):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(r"Open-loop solutions from $\hat x = \bar x$: adjoints and inputs")
-    fig.tight_layout()
+    if note:
+        fig.text(0.5, 0.005, note, ha="center", va="bottom", fontsize=8)
+    fig.tight_layout(rect=(0, 0.05 if note else 0, 1, 1))
     return fig
 
 

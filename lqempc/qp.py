@@ -34,7 +34,7 @@ from .lq import LQApproximation
 from .ocp import OCPSolution
 from .problem import Scheme, as_scheme, check_horizon
 
-__all__ = ["LQOCPSolver", "solve_lq_ocp", "SOLVERS"]
+__all__ = ["LQOCPSolver", "solve_lq_ocp", "lq_feedback", "SOLVERS"]
 
 SOLVERS = ("osqp", "clarabel")
 
@@ -278,3 +278,85 @@ def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, solver: str = "osqp",
     """
     return LQOCPSolver(lqa, N, scheme, solver, storage=storage, settings=settings).solve(
         x0, raise_on_failure=raise_on_failure)
+
+
+def lq_feedback(lqa: LQApproximation, N: int, scheme) -> dict:
+    """Receding-horizon feedback of the LQ-OCP without inequality constraints.
+
+    Returns ``u_0 = ū + K Δx̂ + k``, the closed loop ``Δx⁺ = (A + BK)Δx + Bk`` and
+    its fixed point.  Written by hand (condensing plus one KKT solve) because
+    the map from ``Δx̂`` to ``u_0`` is linear and linear algebra gives it exactly,
+    with the reduced Hessian that decides whether the condensed problem is
+    convex.
+
+    Returns
+    -------
+    dict
+        ``K``, ``k``, ``spectral_radius``, ``fixed_point`` (``Δx̃``, or None
+        when ``I - A - BK`` is singular), ``reduced_hessian_min_eig``,
+        ``feasible`` (scheme (i): ``x_N = x̄`` reachable from every ``x̂``),
+        ``stabilizing``.
+
+    Notes
+    -----
+    With ``X = Φ Δx̂ + Γ U`` the cost is ``½UᵀHU + (FΔx̂ + h)ᵀU`` + const; (i)
+    adds ``Φ_N Δx̂ + Γ_N U = 0``.  The condensed problem has a unique minimiser
+    when ``H`` is positive definite on the null space of the terminal
+    constraint (all of ``R^{N nu}`` in (ii), (iii)).
+    """
+    N = check_horizon(N)
+    s = as_scheme(scheme)
+    A, B, W, w = lqa.A, lqa.B, lqa.W, lqa.w
+    nx, nu = lqa.nx, lqa.nu
+    Phi = np.zeros(((N + 1) * nx, nx))
+    Gam = np.zeros(((N + 1) * nx, N * nu))
+    Ak = np.eye(nx)
+    for k in range(N + 1):
+        Phi[k * nx:(k + 1) * nx] = Ak
+        Ak = A @ Ak
+        for j in range(k):
+            Gam[k * nx:(k + 1) * nx, j * nu:(j + 1) * nu] = np.linalg.matrix_power(A, k - 1 - j) @ B
+    Q, S, R = W[:nx, :nx], W[:nx, nx:], W[nx:, nx:]
+    q, r = w[:nx], w[nx:]
+    Qb = np.kron(np.eye(N + 1), Q); Qb[-nx:, -nx:] = 0.0
+    Sb = np.zeros(((N + 1) * nx, N * nu)); Sb[: N * nx] = np.kron(np.eye(N), S)
+    Rb = np.kron(np.eye(N), R)
+    qb = np.concatenate([np.tile(q, N), lqa.terminal_cost(s)[1]])
+    rb = np.tile(r, N)
+    H = Gam.T @ Qb @ Gam + Gam.T @ Sb + Sb.T @ Gam + Rb
+    H = 0.5 * (H + H.T)
+    F = Gam.T @ Qb @ Phi + Sb.T @ Phi
+    h = Gam.T @ qb + rb
+    feasible = True
+    if s is Scheme.TERMINAL_EQUALITY:
+        GN, PN = Gam[-nx:], Phi[-nx:]
+        sv = np.linalg.svd(GN, compute_uv=False)
+        feasible = bool(sv.size == nx and sv.min() > 1e-10 * max(1.0, sv.max()))
+        Z = _null_space(GN)
+        red = Z.T @ H @ Z if Z.size else np.zeros((0, 0))
+        K_kkt = np.block([[H, GN.T], [GN, np.zeros((nx, nx))]])
+        rhs_x = np.vstack([-F, -PN])
+        rhs_c = np.concatenate([-h, np.zeros(nx)])
+        sol_x = np.linalg.lstsq(K_kkt, rhs_x, rcond=None)[0][: N * nu]
+        sol_c = np.linalg.lstsq(K_kkt, rhs_c, rcond=None)[0][: N * nu]
+    else:
+        red = H
+        sol_x = np.linalg.solve(H, -F) if np.linalg.eigvalsh(H).min() > 0 else np.linalg.lstsq(H, -F, rcond=None)[0]
+        sol_c = np.linalg.lstsq(H, -h, rcond=None)[0]
+    red_min = float(np.linalg.eigvalsh(red).min()) if red.size else float("inf")
+    K, kff = sol_x[:nu], sol_c[:nu]
+    Acl = A + B @ K
+    rho = float(np.max(np.abs(np.linalg.eigvals(Acl))))
+    try:
+        fp = np.linalg.solve(np.eye(nx) - Acl, B @ kff)
+    except np.linalg.LinAlgError:
+        fp = None
+    ok = feasible and red_min > 0 and rho < 1
+    return {"K": K, "k": kff, "spectral_radius": rho, "fixed_point": fp,
+            "reduced_hessian_min_eig": red_min, "feasible": feasible, "stabilizing": bool(ok)}
+
+
+def _null_space(M: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
+    u, sv, vt = np.linalg.svd(M)
+    rank = int((sv > rtol * max(1.0, sv.max() if sv.size else 0.0)).sum())
+    return vt[rank:].T

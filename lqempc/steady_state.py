@@ -115,7 +115,7 @@ def solve_steady_state(
     x, u = z[:nx], z[nx:]
     gcon = ca.vertcat(prob.f(x, u) - x, prob.h(x, u))
     nlp = {"x": z, "f": prob.ell(x, u), "g": gcon}
-    opts = {"ipopt": {"print_level": 0, "tol": tol, "sb": "yes", "max_iter": 3000},
+    opts = {"ipopt": {"print_level": 0, "tol": tol, "sb": "yes", "max_iter": 3000, "bound_relax_factor": 0.0},
             "print_time": False, "error_on_fail": False}
     solver = ca.nlpsol("sop", "ipopt", nlp, opts)
     lbx = np.concatenate([prob.x_lb, prob.u_lb])

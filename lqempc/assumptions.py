@@ -1,0 +1,321 @@
+"""Numerical checks of the paper's assumptions on a user's model."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Optional
+
+import casadi as ca
+import numpy as np
+
+from .dissipativity import quadratic_storage
+from .lq import LQApproximation, linearize
+from .problem import EconomicOCP, Scheme, check_horizon
+from .qp import lq_feedback
+from .steady_state import SteadyState, solve_steady_state
+from .systems import pbh_modes, unobservable_subspace
+
+__all__ = ["Check", "AssumptionReport", "check_assumptions", "ACTIVE_TOL"]
+
+#: a row of g counts as active when g(z̄) >= -ACTIVE_TOL·max(1, |bound|)
+ACTIVE_TOL = 1e-6
+
+
+def _jsonable(v):
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, (complex, np.complexfloating)):
+        return float(v.real) if abs(v.imag) < 1e-14 else {"re": float(v.real), "im": float(v.imag)}
+    if isinstance(v, (np.floating, float)):
+        return None if not np.isfinite(v) else float(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.bool_,)):
+        return bool(v)
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    return v
+
+
+@dataclass(frozen=True)
+class Check:
+    """One assumption check: ``holds`` is True, False or None (inconclusive)."""
+
+    name: str
+    holds: Optional[bool]
+    detail: str
+    data: dict = field(default_factory=dict)
+    assumption: str = ""
+
+    def to_dict(self) -> dict:
+        return {"holds": self.holds, "detail": self.detail, "assumption": self.assumption,
+                "data": _jsonable(self.data)}
+
+
+class AssumptionReport(dict):
+    """Mapping from check name to :class:`Check`; ``str()`` is a readable table."""
+
+    def __init__(self, checks, model: str = "", N: int = 0):
+        super().__init__((c.name, c) for c in checks)
+        self.model, self.N = model, N
+
+    def to_dict(self) -> dict:
+        return {k: c.to_dict() for k, c in self.items()}
+
+    def to_json(self) -> str:
+        return json.dumps({"model": self.model, "N": self.N, "checks": self.to_dict()}, indent=2)
+
+    def __str__(self) -> str:
+        sym = {True: "yes", False: "NO", None: "?"}
+        w = max(len(k) for k in self) if self else 10
+        lines = [f"Assumptions of {self.model} (N = {self.N})",
+                 f"{'check':<{w}}  {'paper':<10} holds  detail", "-" * (w + 60)]
+        for k, c in self.items():
+            lines.append(f"{k:<{w}}  {c.assumption:<10} {sym[c.holds]:<5}  {c.detail}")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return f"AssumptionReport({self.model!r}, {{{', '.join(f'{k}: {c.holds}' for k, c in self.items())}}})"
+
+
+def _active_rows(prob: EconomicOCP, ss: SteadyState, g_bar: np.ndarray) -> np.ndarray:
+    bound = np.concatenate([prob.x_ub, prob.x_lb, prob.u_ub, prob.u_lb, np.zeros(prob.nh)])
+    scale = np.maximum(1.0, np.where(np.isfinite(bound), np.abs(bound), 1.0))
+    return np.nonzero(np.isfinite(g_bar) & (g_bar >= -ACTIVE_TOL * scale))[0]
+
+
+def check_multiplier_unique(prob, ss, lqa) -> Check:
+    nx = prob.nx
+    act = _active_rows(prob, ss, lqa.g_bar)
+    J = np.vstack([np.hstack([lqa.A - np.eye(nx), lqa.B]), np.hstack([lqa.C, lqa.D])[act]])
+    sv = np.linalg.svd(J, compute_uv=False)
+    smin = float(sv.min()) if sv.size == J.shape[0] else 0.0
+    ok = J.shape[0] <= J.shape[1] and smin > 1e-8 * max(1.0, float(sv.max()))
+    names = [prob.g_names()[i] for i in act]
+    if ok:
+        detail = (f"LICQ holds at the SOP optimum: the {J.shape[0]} rows of [f_z - [I 0]; g_z(active)] "
+                  f"are independent (smallest singular value {smin:.3g}), so λ̄ and μ̄ are unique.")
+    else:
+        detail = (f"LICQ fails: the steady-state equality and the {len(act)} active constraints "
+                  f"({', '.join(names) or 'none'}) have dependent gradients (smallest singular value "
+                  f"{smin:.3g} of a {J.shape[0]}x{J.shape[1]} Jacobian), so λ̄ need not be unique.")
+    return Check("multiplier_unique", bool(ok), detail,
+                 {"singular_values": sv, "active": names, "jacobian_shape": list(J.shape)}, "3(i)")
+
+
+def check_interior(prob, ss, lqa) -> Check:
+    act = _active_rows(prob, ss, lqa.g_bar)
+    names = prob.g_names()
+    rows = [{"constraint": names[i], "g": float(lqa.g_bar[i]), "mu": float(ss.mu[i])} for i in act]
+    if not rows:
+        fin = lqa.g_bar[np.isfinite(lqa.g_bar)]
+        dist = float(-fin.max()) if fin.size else float("inf")
+        return Check("steady_state_interior", True,
+                     f"(x̄, ū) lies in the interior of Z: no constraint active, the nearest is {dist:.3g} away.",
+                     {"active": [], "distance": dist}, "2(iii)")
+    desc = ", ".join(f"{r['constraint']} (μ̄ = {r['mu']:.3g})" for r in rows)
+    return Check("steady_state_interior", False,
+                 f"(x̄, ū) lies on the boundary of Z: active {desc}.", {"active": rows}, "2(iii)")
+
+
+def _fmt_eig(e) -> str:
+    e = complex(e)
+    return f"{e.real:.4g}" if abs(e.imag) < 1e-12 else f"{e.real:.4g}{e.imag:+.4g}j"
+
+
+def check_controllable(lqa) -> tuple[Check, Check]:
+    modes = pbh_modes(lqa.A, lqa.B)
+    bad = [m for m in modes if not m["controllable"]]
+    data = {"modes": [{"eigenvalue": m["eigenvalue"], "sigma_min": m["sigma_min"],
+                       "controllable": m["controllable"], "left_vector": m["left_vector"]} for m in modes]}
+    try:  # second opinion (rank of the controllability matrix), for the record only
+        import control
+
+        data["ctrb_rank"] = int(np.linalg.matrix_rank(control.ctrb(lqa.A, lqa.B)))
+    except Exception:  # pragma: no cover
+        pass
+    if not bad:
+        c = Check("controllable", True,
+                  f"(A, B) is controllable (n_x-step reachable): the PBH test passes at all {len(modes)} "
+                  f"eigenvalues (smallest σ_min {min(m['sigma_min'] for m in modes):.3g}).", data, "2(ii)")
+    else:
+        desc = "; ".join(f"λ = {_fmt_eig(m['eigenvalue'])} with left vector "
+                         f"{np.round(np.real_if_close(m['left_vector']), 4).tolist()}" for m in bad)
+        c = Check("controllable", False, f"(A, B) is not controllable: uncontrollable mode(s) {desc}.",
+                  data, "2(ii)")
+    unstable = [m for m in bad if abs(m["eigenvalue"]) >= 1.0 - 1e-12]
+    if not bad:
+        s = Check("stabilizable", True, "(A, B) is controllable, hence stabilizable.", data, "(2(ii))")
+    elif not unstable:
+        s = Check("stabilizable", True,
+                  f"every uncontrollable mode lies strictly inside the unit circle (largest |λ| = "
+                  f"{max(abs(m['eigenvalue']) for m in bad):.4g}).", data, "(2(ii))")
+    else:
+        s = Check("stabilizable", False,
+                  "uncontrollable mode(s) on or outside the unit circle: |λ| = "
+                  + ", ".join(f"{abs(m['eigenvalue']):.4g}" for m in unstable) + ".", data, "(2(ii))")
+    return c, s
+
+
+def check_adjoint_observable(lqa) -> Check:
+    V = unobservable_subspace(lqa.A, lqa.B)
+    if V.shape[1] == 0:
+        return Check("adjoint_observable", True,
+                     "(Aᵀ, Bᵀ) is observable: λ_k = λ_{k+1} = λ̄ is the only adjoint solution of eq. "
+                     "LQNCO with u ≡ ū, so any terminal mismatch λ_N - λ̄ ≠ 0 moves u_0 away from ū.",
+                     {"unobservable_basis": []}, "(2(ii))")
+    return Check("adjoint_observable", False,
+                 f"(Aᵀ, Bᵀ) has a {V.shape[1]}-dimensional unobservable subspace spanned by "
+                 f"{np.round(V.T, 4).tolist()}: adjoint components there never reach Bᵀλ, so λ is unique "
+                 "only modulo it and only the component of λ_N - λ̄ outside it moves u_0 away from ū.",
+                 {"unobservable_basis": V.T}, "(2(ii))")
+
+
+def check_local_dissipativity(lqa) -> Check:
+    st = quadratic_storage(lqa, psd=False)
+    if not st.success:
+        return Check("local_strict_dissipativity", None,
+                     f"the storage SDP did not solve (status {st.status}); inconclusive.",
+                     st.to_dict(), "1 (local)")
+    if st.margin > 1e-9:
+        return Check("local_strict_dissipativity", True,
+                     f"a quadratic storage ½ΔxᵀPΔx rotates the Lagrangian Hessian W to a positive definite "
+                     f"matrix (smallest eigenvalue {st.margin:.3g}): strictly dissipative near (x̄, ū).",
+                     st.to_dict(), "1 (local)")
+    return Check("local_strict_dissipativity", False,
+                 f"no quadratic storage makes the rotated Hessian positive definite (best margin "
+                 f"{st.margin:.3g}): not strictly dissipative near (x̄, ū) in the quadratic sense.",
+                 st.to_dict(), "1 (local)")
+
+
+def check_sampled_dissipativity(prob, ss, lqa, n_samples: int = 2048, seed: int = 0) -> Check:
+    """Eq. DI_str on a deterministic Sobol sample of the box of Z, with storage
+    ``S(x) = -λ̄ᵀx + ½ΔxᵀPΔx`` (``-λ̄ᵀx`` in lqempc's multiplier sign)."""
+    from scipy.stats import qmc
+
+    st = quadratic_storage(lqa, psd=False)
+    P = st.P if st.P is not None else np.zeros((prob.nx, prob.nx))
+    lb = np.concatenate([prob.x_lb, prob.u_lb])
+    ub = np.concatenate([prob.x_ub, prob.u_ub])
+    if not (np.all(np.isfinite(lb)) and np.all(np.isfinite(ub))):
+        return Check("sampled_strict_dissipativity", None,
+                     "Z has infinite bounds; the dissipation inequality was not sampled.", {}, "1")
+    Z = qmc.scale(qmc.Sobol(d=lb.size, scramble=True, seed=seed).random(n_samples), lb, ub)
+    zb = np.concatenate([ss.x, ss.u])
+    z = ca.SX.sym("z", lb.size)
+    x, u = z[:prob.nx], z[prob.nx:]
+    dx, dxp = x - ss.x, prob.f(x, u) - ss.x
+    S = lambda d, xx: -ca.dot(ss.lam, xx) + 0.5 * ca.mtimes([d.T, P, d])
+    rot = prob.ell(x, u) - ss.cost + S(dx, x) - S(dxp, prob.f(x, u))
+    fun = ca.Function("rot", [z], [rot, prob.h(x, u)]).map(n_samples)
+    vals, hv = (np.array(v) for v in fun(Z.T))
+    vals = vals.reshape(-1)
+    feas = np.all(hv <= 1e-9, axis=0) if prob.nh else np.ones(n_samples, bool)
+    d2 = np.sum((Z - zb) ** 2, axis=1)
+    ratio = np.where(d2 > 1e-12, vals / np.maximum(d2, 1e-300), np.inf)
+    ratio = np.where(feas, ratio, np.inf)
+    i = int(np.argmin(ratio))
+    worst = float(ratio[i])
+    data = {"samples": int(feas.sum()), "min_ratio": worst, "worst_point": Z[i],
+            "worst_value": float(vals[i]), "storage_P": P}
+    if worst > 0:
+        return Check("sampled_strict_dissipativity", True,
+                     f"on {int(feas.sum())} sampled points of Z the rotated cost ℓ - ℓ̄ + S(x) - S(f) is at "
+                     f"least {worst:.3g}·|z - z̄|² (storage -λ̄ᵀx + ½ΔxᵀPΔx).", data, "1")
+    return Check("sampled_strict_dissipativity", None,
+                 f"with storage -λ̄ᵀx + ½ΔxᵀPΔx the dissipation inequality fails on the sample; worst at "
+                 f"z = {np.round(Z[i], 4).tolist()} (rotated cost {vals[i]:.3g}); another storage may "
+                 "still work, so this is inconclusive.", data, "1")
+
+
+def check_lq_rh(lqa, N: int) -> Check:
+    per = {}
+    for s in Scheme:
+        fb = lq_feedback(lqa, N, s)
+        per[s.value] = {k: fb[k] for k in ("spectral_radius", "reduced_hessian_min_eig", "feasible",
+                                           "stabilizing", "K", "k", "fixed_point")}
+    iii = per["iii"]
+    desc = ", ".join(f"({k}) ρ = {v['spectral_radius']:.4g}{'' if v['feasible'] else ' (x_N = x̄ not reachable from every x̂)'}"
+                     for k, v in per.items())
+    holds = bool(iii["stabilizing"])
+    word = "stabilizes" if holds else "does not stabilize"
+    return Check("lq_receding_horizon_stabilizing", holds,
+                 f"with N = {N} the LQ-OCP receding-horizon feedback {word} (A, B) for scheme (iii); "
+                 f"closed-loop spectral radii {desc}.", {"per_scheme": per, "N": N}, "3(ii)")
+
+
+def check_second_order(prob, ss, lqa, N: int) -> Check:
+    from .compare import compare_lq_nl
+
+    try:
+        cmp = compare_lq_nl(prob, N, "iii", steady_state=ss, lqa=lqa)
+    except Exception as exc:  # e.g. the LQ-OCP cannot be convexified
+        return Check("lq_nl_second_order", None, f"comparison not possible: {exc}", {}, "3(iii)")
+    orders = {k: cmp.order[k] for k in ("x", "u", "lam")}
+    worst = max(float(np.nanmax(cmp.errors[k])) if np.isfinite(cmp.errors[k]).any() else np.nan
+                for k in ("x", "u", "lam"))
+    if np.isfinite(worst) and worst < 1e-8:
+        return Check("lq_nl_second_order", True,
+                     f"scheme (iii), N = {N}: LQ and nonlinear solutions agree to solver accuracy "
+                     f"(largest error {worst:.2g}); the LQ approximation is exact for this model.",
+                     {"order": orders, "radii": cmp.radii, "errors": cmp.errors}, "3(iii)")
+    if any(not np.isfinite(v) for v in orders.values()):
+        return Check("lq_nl_second_order", None,
+                     f"LQ and nonlinear solutions could not be compared at enough radii (orders {orders}).",
+                     {"order": orders, "failures": cmp.failures}, "3(iii)")
+    ok = all(abs(v - 2.0) < 0.3 for v in orders.values())
+    return Check("lq_nl_second_order", bool(ok),
+                 f"scheme (iii), N = {N}: LQ-vs-nonlinear errors shrink with slopes "
+                 f"x {orders['x']:.2f}, u {orders['u']:.2f}, λ {orders['lam']:.2f} "
+                 f"({'close to' if ok else 'not'} the order 2 of Assumption 3(iii)).",
+                 {"order": orders, "radii": cmp.radii, "errors": cmp.errors}, "3(iii)")
+
+
+def check_assumptions(prob: EconomicOCP, steady_state: Optional[SteadyState] = None, N: int = 10, *,
+                      compare: bool = True, n_samples: int = 2048) -> AssumptionReport:
+    """Check the paper's assumptions numerically.
+
+    Parameters
+    ----------
+    prob : EconomicOCP
+    steady_state : SteadyState, optional
+    N : int
+        Horizon for the receding-horizon and LQ-vs-nonlinear checks.
+    compare : bool
+        Run the (slower) LQ-vs-nonlinear comparison.
+    n_samples : int
+        Points of the sampled dissipation check.
+
+    Returns
+    -------
+    AssumptionReport
+        Checks ``multiplier_unique`` (Ass. 3(i)), ``steady_state_interior``
+        (2(iii)), ``controllable`` (2(ii)), ``stabilizable``,
+        ``adjoint_observable``, ``local_strict_dissipativity`` and
+        ``sampled_strict_dissipativity`` (Ass. 1), ``lq_receding_horizon_stabilizing``
+        (3(ii)), ``lq_nl_second_order`` (3(iii)).
+
+    Notes
+    -----
+    Strict dissipativity (Definition 1) with a storage ``S`` is equivalent to
+    the rotated stage cost ``ℓ̃ = ℓ - ℓ̄ + S(x) - S(f(x,u))`` being bounded below
+    by ``α(|z - z̄|)``.  With ``S(x) = -λ̄ᵀx`` (lqempc's sign of ``λ``),
+    ``ℓ̃ = L̄(z, λ̄) - ℓ̄`` has Hessian ``W`` at ``z̄``; adding ``½ΔxᵀPΔx`` gives
+    ``W̃(P)``, so ``W̃(P) ≻ 0`` is the local (second-order) certificate.
+    """
+    N = check_horizon(N)
+    ss = steady_state if steady_state is not None else solve_steady_state(prob)
+    if not ss.success:
+        c = Check("steady_state", False, f"the steady-state problem failed: {ss.status}", {}, "SOP")
+        return AssumptionReport([c], prob.name, N)
+    lqa = linearize(prob, ss)
+    checks = [check_multiplier_unique(prob, ss, lqa), check_interior(prob, ss, lqa)]
+    checks += list(check_controllable(lqa))
+    checks += [check_adjoint_observable(lqa), check_local_dissipativity(lqa),
+               check_sampled_dissipativity(prob, ss, lqa, n_samples), check_lq_rh(lqa, N)]
+    if compare:
+        checks.append(check_second_order(prob, ss, lqa, N))
+    return AssumptionReport(checks, prob.name, N)

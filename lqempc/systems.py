@@ -1,0 +1,99 @@
+"""System-theoretic tests on ``(A, B)``: PBH controllability and the unobservable
+subspace of the adjoint system ``(Aᵀ, Bᵀ)`` (eq. LQNCO)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["pbh_modes", "unobservable_subspace", "observable_mismatch"]
+
+
+def pbh_modes(A: np.ndarray, B: np.ndarray, rtol: float = 1e-8) -> list[dict]:
+    """Popov–Belevitch–Hautus test at every eigenvalue of ``A``.
+
+    Parameters
+    ----------
+    A, B : ndarray
+    rtol : float
+        A mode is uncontrollable when ``σ_min([A - λI, B]) <= rtol·max(1, ‖[A, B]‖₂)``.
+
+    Returns
+    -------
+    list of dict
+        One entry per distinct eigenvalue: ``eigenvalue``, ``sigma_min``,
+        ``controllable`` and ``left_vector`` (the ``w`` with ``wᵀ[A - λI, B] ≈ 0``).
+
+    Notes
+    -----
+    ``(A, B)`` is controllable (equivalently ``n_x``-step reachable) iff
+    ``rank [A - λI, B] = n_x`` for every eigenvalue ``λ`` of ``A``.  The SVD
+    of the ``n_x × (n_x + n_u)`` matrix is well conditioned, unlike the rank of
+    the controllability matrix, whose columns ``A^k B`` scale like ``|λ|^k``.
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    n = A.shape[0]
+    scale = max(1.0, np.linalg.norm(np.hstack([A, B]), 2))
+    eig = np.linalg.eigvals(A)
+    distinct: list[complex] = []
+    for e in eig:
+        if all(abs(e - d) > 1e-9 * max(1.0, abs(e)) for d in distinct):
+            distinct.append(complex(e))
+    out = []
+    for lam in distinct:
+        M = np.hstack([A - lam * np.eye(n), B.astype(complex)])
+        u, sv, vt = np.linalg.svd(M)
+        smin = float(sv[-1]) if sv.size == n else 0.0
+        w = u[:, -1].conj()
+        out.append({"eigenvalue": lam, "sigma_min": smin, "controllable": smin > rtol * scale,
+                    "left_vector": w})
+    return out
+
+
+def unobservable_subspace(A: np.ndarray, B: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+    """Orthonormal basis (columns) of the unobservable subspace of ``(Aᵀ, Bᵀ)``.
+
+    Notes
+    -----
+    The largest ``Aᵀ``-invariant subspace in ``ker Bᵀ``, by the classical
+    fixed-point iteration ``V_0 = ker Bᵀ``,
+    ``V_{j+1} = {v ∈ V_j : Aᵀ v ∈ V_j}``, each step an SVD null space
+    (it stops after at most ``n_x`` steps).  Adjoint perturbations ``δ`` in
+    this subspace never reach the control condition ``Bᵀλ + … = 0``, so
+    they do not move ``u``.
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    n = A.shape[0]
+    V = _null(B.T, rtol)
+    for _ in range(n + 1):
+        if V.shape[1] == 0:
+            break
+        P = np.eye(n) - V @ V.T
+        C = _null(P @ A.T @ V, rtol)
+        if C.shape[1] == V.shape[1]:
+            break
+        V = V @ C
+        V, _ = np.linalg.qr(V) if V.shape[1] else (V, None)
+    return V
+
+
+def observable_mismatch(A: np.ndarray, B: np.ndarray, delta: np.ndarray, N: int) -> float:
+    """``max_j |Bᵀ (Aᵀ)^j δ|`` for ``j = 0..N-1``: how much a terminal adjoint mismatch
+    ``δ = λ_N - λ̄`` moves the LQ control condition anywhere on the horizon."""
+    v = np.asarray(delta, float)
+    worst = 0.0
+    for _ in range(N):
+        worst = max(worst, float(np.max(np.abs(B.T @ v))))
+        v = A.T @ v
+    return worst
+
+
+def _null(M: np.ndarray, rtol: float) -> np.ndarray:
+    n = M.shape[1]
+    if M.size == 0:
+        return np.eye(n)
+    u, sv, vt = np.linalg.svd(M)
+    scale = max(1.0, sv.max() if sv.size else 0.0)
+    rank = int((sv > rtol * scale).sum())
+    return vt[rank:].T

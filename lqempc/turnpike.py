@@ -1,0 +1,83 @@
+"""λ̄ without the SOP: the adjoint in the middle of a long-horizon OCP (turnpike)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .ocp import OCPSolver
+from .problem import EconomicOCP, check_state
+from .steady_state import SteadyState, solve_steady_state
+
+__all__ = ["MultiplierEstimate", "estimate_multiplier"]
+
+
+@dataclass(frozen=True)
+class MultiplierEstimate:
+    """Estimates of ``λ̄`` (and ``x̄``, ``ū``) from open-loop predictions.
+
+    Attributes
+    ----------
+    N : ndarray
+        Horizons.
+    lam : ndarray, shape (len(N), nx)
+        ``λ_{N/2}`` of scheme (ii) (which needs neither ``x̄`` nor ``λ̄``).
+    x, u : ndarray
+        ``x_{N/2}``, ``u_{N/2}``.
+    lam_error : ndarray
+        ``|λ_{N/2} - λ̄|`` against the SOP's ``λ̄`` (max norm); NaN on failed solves.
+    success : ndarray of bool
+    """
+
+    N: np.ndarray
+    lam: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    lam_error: np.ndarray
+    success: np.ndarray
+
+    def to_dict(self) -> dict:
+        return {"N": self.N.tolist(), "lam": self.lam.tolist(), "lam_error": self.lam_error.tolist(),
+                "success": self.success.tolist()}
+
+
+def estimate_multiplier(prob: EconomicOCP, x0, horizons: Sequence[int] = (10, 20, 40, 80),
+                        steady_state: Optional[SteadyState] = None) -> MultiplierEstimate:
+    """Estimate ``λ̄`` as the adjoint in the middle of the turnpike of scheme (ii).
+
+    Parameters
+    ----------
+    prob : EconomicOCP
+    x0 : array_like
+        Initial state of the open-loop predictions.
+    horizons : sequence of int
+    steady_state : SteadyState, optional
+        Only used to report the error; solved when omitted.
+
+    Notes
+    -----
+    Strict dissipativity implies the turnpike property: for long horizons the
+    optimal primal-dual trajectory stays near ``(x̄, ū, λ̄)`` in the middle of
+    the horizon, with a distance decaying exponentially in ``N`` (paper,
+    Summary and Outlook; Faulwasser & Zanon's earlier work).  Scheme (ii)
+    needs neither ``x̄`` nor ``λ̄``, so ``λ_{N/2}`` is an estimate of ``λ̄``
+    obtained without the SOP.  (The OCP solver object is still given the
+    SOP's steady state, but scheme (ii) uses it only for the initial guess.)
+    """
+    x0 = check_state(prob, x0)
+    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    Ns = np.asarray(list(horizons), int)
+    lam = np.full((Ns.size, prob.nx), np.nan)
+    xs = np.full((Ns.size, prob.nx), np.nan)
+    us = np.full((Ns.size, prob.nu), np.nan)
+    ok = np.zeros(Ns.size, bool)
+    for i, N in enumerate(Ns):
+        sol = OCPSolver(prob, int(N), "ii", ss).solve(x0)
+        ok[i] = sol.success
+        if sol.success:
+            m = int(N) // 2
+            lam[i], xs[i], us[i] = sol.lam[m], sol.x[m], sol.u[m]
+    err = np.max(np.abs(lam - ss.lam), axis=1)
+    return MultiplierEstimate(N=Ns, lam=lam, x=xs, u=us, lam_error=err, success=ok)

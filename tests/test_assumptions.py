@@ -1,0 +1,160 @@
+import json
+
+import numpy as np
+import pytest
+
+import lqempc as lq
+from lqempc.assumptions import check_assumptions
+from lqempc.systems import observable_mismatch, pbh_modes, unobservable_subspace
+
+NAMES = ["multiplier_unique", "steady_state_interior", "controllable", "stabilizable",
+         "adjoint_observable", "local_strict_dissipativity", "sampled_strict_dissipativity",
+         "lq_receding_horizon_stabilizing", "lq_nl_second_order"]
+
+
+# --- closed-form system theory --------------------------------------------------------
+def test_pbh_controllable_pair():
+    A = np.array([[1.0, 1.0], [0.0, 1.0]])  # double integrator: controllable
+    B = np.array([[0.0], [1.0]])
+    assert all(m["controllable"] for m in pbh_modes(A, B))
+    assert unobservable_subspace(A, B).shape == (2, 0)
+
+
+def test_pbh_uncontrollable_pair_names_the_mode():
+    A = np.diag([0.5, 2.0])
+    B = np.array([[1.0], [0.0]])  # the mode 2.0 is not actuated
+    modes = {round(m["eigenvalue"].real, 6): m for m in pbh_modes(A, B)}
+    assert modes[0.5]["controllable"] and not modes[2.0]["controllable"]
+    np.testing.assert_allclose(np.abs(modes[2.0]["left_vector"]), [0, 1], atol=1e-12)
+    V = unobservable_subspace(A, B)
+    np.testing.assert_allclose(np.abs(V.ravel()), [0, 1], atol=1e-12)
+
+
+def test_pbh_repeated_eigenvalue():
+    """A = I (2x2) with one input: rank [A - I, B] = 1 < 2, uncontrollable although
+    the controllability matrix of a perturbed version might look full rank."""
+    A = np.eye(2)
+    B = np.array([[1.0], [1.0]])
+    assert not pbh_modes(A, B)[0]["controllable"]
+    V = unobservable_subspace(A, B)
+    assert V.shape[1] == 1
+    np.testing.assert_allclose(np.abs(V.ravel()), [1 / np.sqrt(2)] * 2, atol=1e-12)
+
+
+def test_pbh_badly_scaled_but_controllable():
+    """Eigenvalues 1e-3 and 1: ctrb columns differ by 1e3 in scale; PBH still decides."""
+    A = np.diag([1e-3, 1.0])
+    B = np.array([[1e-4], [1.0]])
+    assert all(m["controllable"] for m in pbh_modes(A, B))
+
+
+def test_observable_mismatch():
+    A = np.diag([0.5, 0.9])
+    B = np.array([[1.0], [0.0]])
+    assert observable_mismatch(A, B, np.array([0.0, 3.0]), 5) == 0.0
+    assert observable_mismatch(A, B, np.array([2.0, 0.0]), 5) == pytest.approx(2.0)
+
+
+# --- reports on models ------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def cstr_report(cstr, cstr_ss):
+    return check_assumptions(cstr, steady_state=cstr_ss, N=10)
+
+
+def test_report_structure(cstr_report):
+    assert list(cstr_report) == NAMES
+    d = cstr_report.to_dict()
+    json.dumps(d)  # JSON-ready
+    for name, c in cstr_report.items():
+        assert c.holds in (True, False, None) and c.detail and isinstance(c.data, dict)
+    text = str(cstr_report)
+    assert all(n in text for n in NAMES)
+
+
+def test_reactor_verdicts(cstr_report):
+    r = cstr_report
+    assert r["multiplier_unique"].holds and r["steady_state_interior"].holds
+    # x_A + x_B - 1 evolves as (1 - 0.01 u)·(x_A + x_B - 1): not controllable, stable mode 0.88
+    assert r["controllable"].holds is False and "0.88" in r["controllable"].detail
+    assert r["stabilizable"].holds is True
+    assert r["adjoint_observable"].holds is False
+    np.testing.assert_allclose(np.abs(r["adjoint_observable"].data["unobservable_basis"]),
+                               [[2 ** -0.5, 2 ** -0.5]], atol=1e-9)
+    assert r["local_strict_dissipativity"].holds and r["local_strict_dissipativity"].data["margin"] > 0.1
+    assert r["sampled_strict_dissipativity"].holds
+    assert r["lq_receding_horizon_stabilizing"].holds
+    assert r["lq_nl_second_order"].holds
+
+
+def test_steady_state_on_bound():
+    prob = lq.models.bound_active(0.5)
+    r = check_assumptions(prob, N=5, compare=False)
+    c = r["steady_state_interior"]
+    assert c.holds is False and "u[0] <= ub" in c.detail
+    assert c.data["active"][0]["mu"] == pytest.approx(3.0, abs=1e-5)
+    assert r["multiplier_unique"].holds is True
+
+
+def test_licq_failure():
+    """Two active constraints u <= 1 and 2u <= 2 with parallel gradients: μ̄ is not unique."""
+    prob = lq.EconomicOCP(lambda x, u: 0.5 * x + u, lambda x, u: (x[0] - 4) ** 2 + (u[0] - 3) ** 2, 1, 1,
+                          x_bounds=([-10], [10]), u_bounds=([-10], [10]),
+                          constraints=lambda x, u: [u[0] - 1, 2 * u[0] - 2])
+    ss = lq.solve_steady_state(prob)
+    np.testing.assert_allclose(ss.u, [1.0], atol=1e-6)
+    r = check_assumptions(prob, steady_state=ss, N=5, compare=False)
+    c = r["multiplier_unique"]
+    assert c.holds is False and "LICQ fails" in c.detail and len(c.data["active"]) == 2
+
+
+def test_not_strictly_dissipative():
+    """ℓ = -x² + 0.01u², x+ = 0.9x + u: the SOP optimum x̄ = 0 is a *maximum* along
+    steady states x = 10 u, so no storage can make the rotated cost positive."""
+    prob = lq.EconomicOCP(lambda x, u: 0.9 * x + u, lambda x, u: -x[0] ** 2 + 0.01 * u[0] ** 2, 1, 1,
+                          x_bounds=([-1], [1]), u_bounds=([-1], [1]))
+    ss = lq.solve_steady_state(prob, initial_guesses=[[0.0, 0.0]])
+    r = check_assumptions(prob, steady_state=ss, N=5, compare=False)
+    assert r["local_strict_dissipativity"].holds is False
+
+
+def test_uncontrollable_unstable_not_stabilizable():
+    prob = lq.EconomicOCP(lambda x, u: [1.2 * x[0], 0.5 * x[1] + u[0]],
+                          lambda x, u: x[0] ** 2 + x[1] ** 2 + u[0] ** 2, 2, 1,
+                          x_bounds=([-1, -1], [1, 1]), u_bounds=([-1], [1]))
+    r = check_assumptions(prob, N=5, compare=False)
+    assert r["controllable"].holds is False and r["stabilizable"].holds is False
+    assert "1.2" in r["stabilizable"].detail
+
+
+def test_lq_example_report(lqex, lqex_ss):
+    r = check_assumptions(lqex, steady_state=lqex_ss, N=10)
+    assert all(r[n].holds for n in NAMES), str(r)
+    assert "exact" in r["lq_nl_second_order"].detail
+
+
+# --- invariance -----------------------------------------------------------------------
+def test_adjoint_invariance_reactor(cstr, cstr_ss):
+    inv = lq.adjoint_invariance(cstr, 10, steady_state=cstr_ss)
+    i, ii, iii = (inv[s] for s in lq.Scheme)
+    assert iii.invariant and iii.u0_error < 1e-8 and iii.lam0_error < 1e-6
+    assert ii.invariant is False and ii.u0_error > 0.1 and ii.predicted_invariant is False
+    assert i.invariant and i.predicted_invariant
+    # scheme (i): λ_0 - λ̄ is large but lies in the unobservable direction [1, 1]
+    assert i.lam0_error > 1.0 and i.lam0_error_observable < 1e-6
+    assert all(r.agrees for r in inv.values())
+
+
+def test_adjoint_invariance_controllable_model(lqex, lqex_ss):
+    inv = lq.adjoint_invariance(lqex, 8, steady_state=lqex_ss)
+    assert inv[lq.Scheme.LINEAR_PENALTY].invariant and not inv[lq.Scheme.FREE].invariant
+    assert inv[lq.Scheme.FREE].observable_mismatch > 1e-3
+    assert all(r.agrees for r in inv.values())
+
+
+def test_multiplier_estimate_converges(cstr, cstr_ss):
+    est = lq.estimate_multiplier(cstr, [0.3, 0.7], (10, 20, 40, 80), steady_state=cstr_ss)
+    assert est.success.all()
+    assert np.all(np.diff(est.lam_error) < 0) and est.lam_error[-1] < 2.0
+    # the error that remains lies along the unobservable direction [1, 1]
+    d = est.lam[-1] - cstr_ss.lam
+    assert abs(d[0] - d[1]) < 1e-3 * abs(d[0]) + 1e-6
