@@ -14,7 +14,7 @@ from .exceptions import ModelError, SolverError
 from .problem import EconomicOCP, Scheme, as_scheme
 from .steady_state import SteadyState, solve_steady_state
 from .lq import LQApproximation, linearize, lq_model
-from .ocp import OCPSolution, OCPSolver, solve_ocp
+from .ocp import OCPSolution, OCPSolver, shift_solution, solve_ocp
 from .structure import euler_lagrange_residuals
 from .dissipativity import QuadraticStorage, quadratic_storage
 from .qp import LQOCPSolver, solve_lq_ocp
@@ -32,7 +32,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 __all__ = [
     "EconomicOCP", "Scheme", "as_scheme", "models", "ModelError", "SolverError",
     "SteadyState", "solve_steady_state", "LQApproximation", "linearize", "lq_model",
-    "OCPSolution", "OCPSolver", "solve_ocp", "euler_lagrange_residuals",
+    "OCPSolution", "OCPSolver", "solve_ocp", "shift_solution", "euler_lagrange_residuals",
     "QuadraticStorage", "quadratic_storage", "LQOCPSolver", "solve_lq_ocp", "LQComparison",
     "compare_lq_nl", "plotting", "AssumptionReport", "Check", "check_assumptions",
     "InvarianceResult", "adjoint_invariance", "MultiplierEstimate", "estimate_multiplier",

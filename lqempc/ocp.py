@@ -14,7 +14,7 @@ from .multipliers import split_two_sided
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
 from .steady_state import SteadyState, solve_steady_state
 
-__all__ = ["OCPSolution", "OCPSolver", "solve_ocp"]
+__all__ = ["OCPSolution", "OCPSolver", "solve_ocp", "shift_solution", "METHODS"]
 
 
 @dataclass(frozen=True)
@@ -123,6 +123,23 @@ class _Layout:
         nu_t = lam_g[self.i_term].copy() if self.i_term.stop > self.i_term.start else None
         return lam, mu, nu_t
 
+    def pack_multipliers(self, lam: np.ndarray, mu: np.ndarray, nu_t: Optional[np.ndarray]):
+        """Inverse of :meth:`multipliers`: ``(λ, μ, ν)`` to CasADi's ``(lam_g, lam_x)``."""
+        nx, nu, nh, N = self.nx, self.nu, self.nh, self.N
+        lam_g = np.zeros(self.ng)
+        lam_g[self.i_init] = lam[0]
+        lam_g[self.i_dyn] = np.asarray(lam[1:]).reshape(-1)
+        lam_g[self.i_h] = mu[:, 2 * nx + 2 * nu:].reshape(-1)
+        if nu_t is not None and self.i_term.stop > self.i_term.start:
+            lam_g[self.i_term] = nu_t
+        lX = mu[:, :nx] - mu[:, nx:2 * nx]
+        lU = mu[:, 2 * nx:2 * nx + nu] - mu[:, 2 * nx + nu:2 * nx + 2 * nu]
+        lam_w = self.pack(lX, lU[:N], lU[N] if self.aux else None)
+        return lam_g, lam_w
+
+
+METHODS = ("sqp", "ipopt")
+
 
 class OCPSolver:
     """The nonlinear OCP of one (model, N, scheme), built once and solved many times.
@@ -135,8 +152,14 @@ class OCPSolver:
     scheme : Scheme or {"i", "ii", "iii"}
     steady_state : SteadyState, optional
         Supplies ``x̄`` (scheme i) and ``λ̄`` (scheme iii); solved if omitted.
+    method : {"sqp", "ipopt"}
+        ``"sqp"`` (default): CasADi's ``sqpmethod`` with the ``qrqp`` QP solver
+        on the *rotated* OCP (Notes), falling back to Ipopt when it fails;
+        ``"ipopt"``: Ipopt only.
     ipopt_options : dict, optional
         Extra Ipopt options (merged over lqempc's defaults).
+    sqp_options : dict, optional
+        Extra ``sqpmethod`` options.
 
     Notes
     -----
@@ -149,14 +172,28 @@ class OCPSolver:
     imposed on ``x_0``: ``x_0 = x̂`` is fixed and :func:`check_state`
     already requires ``x̂`` inside them (imposing both would make the
     multipliers of ``x_0`` non-unique).
+
+    **Rotated OCP (method "sqp").**  The Hessian of the OCP's Lagrangian is
+    indefinite for economic costs (it is for the reactor), which a
+    convex-QP-based SQP cannot use.  With the storage ``P ⪰ 0`` of
+    :func:`lqempc.dissipativity.quadratic_storage`, lqempc adds to stage
+    ``k`` the term ``½Δx_kᵀPΔx_k - ½(f(x_k,u_k) - x̄)ᵀP(f(x_k,u_k) - x̄)`` and
+    ``½Δx_NᵀPΔx_N`` at the end.  On the feasible set the sum telescopes to
+    the constant ``½Δx_0ᵀPΔx_0``: the primal solution is unchanged, and near
+    the turnpike the Lagrangian Hessian is the positive definite ``W̃(P)``, so
+    exact-Hessian SQP converges in two or three iterations from a shifted
+    guess.  Its adjoints ``λ̃`` map back as ``λ_k = λ̃_k - PΔx_k``; ``μ`` and
+    ``ν`` are unchanged (same derivation as in :mod:`lqempc.qp`).  When no
+    storage convexifies the LQ problem, ``"sqp"`` uses Ipopt.
     """
 
-    solver_name = "ipopt"
-
     def __init__(self, prob: EconomicOCP, N: int, scheme, steady_state: Optional[SteadyState] = None,
-                 *, ipopt_options: Optional[dict] = None):
+                 *, method: str = "sqp", ipopt_options: Optional[dict] = None,
+                 sqp_options: Optional[dict] = None):
         if not isinstance(prob, EconomicOCP):
             raise ModelError(f"prob must be an EconomicOCP, got {type(prob).__name__}")
+        if method not in METHODS:
+            raise ModelError(f"unknown method {method!r}: expected one of {METHODS}")
         self.prob = prob
         self.N = check_horizon(N)
         self.scheme = as_scheme(scheme)
@@ -167,6 +204,46 @@ class OCPSolver:
         nx, nu, nh, N = prob.nx, prob.nu, prob.nh, self.N
         te = self.scheme is Scheme.TERMINAL_EQUALITY
         self.layout = L = _Layout(nx, nu, nh, N, te)
+        self._lbg = np.concatenate([np.zeros(L.i_h.start), np.full((N + 1) * nh, -np.inf),
+                                    np.zeros(L.i_term.stop - L.i_term.start)])
+        self._ubg = np.zeros(L.ng)
+        inf = np.full(nx, np.inf)
+        self._lbw = L.pack(np.vstack([-inf] + [prob.x_lb] * N), np.tile(prob.u_lb, (N, 1)), prob.u_lb)
+        self._ubw = L.pack(np.vstack([inf] + [prob.x_ub] * N), np.tile(prob.u_ub, (N, 1)), prob.u_ub)
+        self._ipopt_opts = {"print_level": 0, "sb": "yes", "tol": 1e-10, "max_iter": 500,
+                            "bound_relax_factor": 0.0, "mu_strategy": "adaptive"}
+        self._ipopt_opts.update(ipopt_options or {})
+        self._ipopt = None
+        self._sqp = None
+        self.P = None
+        self.method = method
+        self.note = ""
+        if method == "sqp":
+            from .dissipativity import quadratic_storage
+            from .lq import linearize
+
+            st = quadratic_storage(linearize(prob, ss))
+            if st.convexifies:
+                self.P = st.P
+                opts = {"qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False,
+                                                           "error_on_fail": False},
+                        "print_time": False, "print_header": False, "print_iteration": False,
+                        "print_status": False, "max_iter": 50, "tol_pr": 1e-9, "tol_du": 1e-9,
+                        "min_step_size": 1e-16, "error_on_fail": False}
+                opts.update(sqp_options or {})
+                self._sqp = ca.nlpsol(f"ocp_sqp_{self.scheme.value}_{N}", "sqpmethod",
+                                      self._nlp(self.P), opts)
+            else:
+                self.method = "ipopt"
+                self.note = (f"no convexifying storage (SDP {st.status}, margin {st.margin:.3g}): "
+                             "using Ipopt")
+        if self.method == "ipopt":
+            self._build_ipopt()
+
+    def _nlp(self, P: Optional[np.ndarray]) -> dict:
+        """The NLP in the layout of :class:`_Layout`, rotated by ``P`` when given."""
+        prob, ss, L, N = self.prob, self.steady_state, self.layout, self.N
+        nx, nu = prob.nx, prob.nu
         w = ca.SX.sym("w", L.nw)
         xhat = ca.SX.sym("xhat", nx)
         X = [w[k * nx:(k + 1) * nx] for k in range(N + 1)]
@@ -175,29 +252,31 @@ class OCPSolver:
         J = 0
         dyn, hs = [], []
         for k in range(N):
+            fk = prob.f(X[k], U[k])
             J += prob.ell(X[k], U[k])
-            dyn.append(prob.f(X[k], U[k]) - X[k + 1])
+            if P is not None:
+                J += 0.5 * ca.bilin(P, X[k] - ss.x, X[k] - ss.x) - 0.5 * ca.bilin(P, fk - ss.x, fk - ss.x)
+            dyn.append(fk - X[k + 1])
             hs.append(prob.h(X[k], U[k]))
         if L.aux:
             hs.append(prob.h(X[N], uN))
         if self.scheme is Scheme.LINEAR_PENALTY:
             J += ca.dot(ss.lam, X[N])
+        if P is not None and self.scheme is not Scheme.TERMINAL_EQUALITY:
+            J += 0.5 * ca.bilin(P, X[N] - ss.x, X[N] - ss.x)
         g = [xhat - X[0]] + dyn + hs
-        if te:
+        if self.scheme is Scheme.TERMINAL_EQUALITY:
             g.append(X[N] - ss.x)
-        g = ca.vertcat(*g)
-        self._lbg = np.concatenate([np.zeros(L.i_h.start), np.full((N + 1) * nh, -np.inf),
-                                    np.zeros(L.i_term.stop - L.i_term.start)])
-        self._ubg = np.zeros(L.ng)
-        inf = np.full(nx, np.inf)
-        self._lbw = L.pack(np.vstack([-inf] + [prob.x_lb] * N), np.tile(prob.u_lb, (N, 1)), prob.u_lb)
-        self._ubw = L.pack(np.vstack([inf] + [prob.x_ub] * N), np.tile(prob.u_ub, (N, 1)), prob.u_ub)
-        ipopt = {"print_level": 0, "sb": "yes", "tol": 1e-10, "max_iter": 500, "bound_relax_factor": 0.0,
-                 "mu_strategy": "adaptive"}
-        ipopt.update(ipopt_options or {})
-        opts = {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
-        self._nlp = ca.nlpsol(f"ocp_{self.scheme.value}_{N}", "ipopt",
-                              {"x": w, "p": xhat, "f": J, "g": g}, opts)
+        return {"x": w, "p": xhat, "f": J, "g": ca.vertcat(*g)}
+
+    def _build_ipopt(self) -> None:
+        if self._ipopt is None:
+            opts = {"ipopt": self._ipopt_opts, "print_time": False, "error_on_fail": False}
+            self._ipopt = ca.nlpsol(f"ocp_{self.scheme.value}_{self.N}", "ipopt", self._nlp(None), opts)
+
+    @property
+    def solver_name(self) -> str:
+        return "sqpmethod/qrqp" if self._sqp is not None else "ipopt"
 
     def initial_guess(self, x0: np.ndarray) -> np.ndarray:
         """Default guess: ``x_0 = x̂``, the steady state elsewhere."""
@@ -214,44 +293,92 @@ class OCPSolver:
         ----------
         x0 : array_like, shape (nx,)
         warm_start : OCPSolution or ndarray, optional
-            A previous solution (used as is, e.g. already shifted) or a packed
-            decision vector.
+            A previous solution (used as is, e.g. already shifted by
+            :func:`shift_solution`; its multipliers warm-start the SQP) or a
+            packed decision vector.
         raise_on_failure : bool
             Raise :class:`SolverError` instead of returning ``success=False``.
         """
         x0 = check_state(self.prob, x0)
+        L = self.layout
+        lam_g0 = lam_w0 = None
         if warm_start is None:
             w0 = self.initial_guess(x0)
         elif isinstance(warm_start, OCPSolution):
-            w0 = self.layout.pack(warm_start.x, warm_start.u, warm_start.u_terminal)
+            w0 = L.pack(warm_start.x, warm_start.u, warm_start.u_terminal)
+            if warm_start.lam.shape == (self.N + 1, self.prob.nx) and np.all(np.isfinite(warm_start.lam)):
+                lam_g0, lam_w0 = L.pack_multipliers(warm_start.lam, warm_start.mu,
+                                                    warm_start.terminal_multiplier)
         else:
             w0 = np.asarray(warm_start, float).reshape(-1)
-            if w0.size != self.layout.nw:
-                raise ModelError(f"warm_start must have {self.layout.nw} entries, got {w0.size}")
+            if w0.size != L.nw:
+                raise ModelError(f"warm_start must have {L.nw} entries, got {w0.size}")
+        args = dict(p=x0, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg)
+        note = self.note
+        if self._sqp is not None:
+            sargs = dict(args, x0=w0)
+            if lam_g0 is not None:
+                dX = L.unpack(w0)[0] - self.steady_state.x
+                lg = lam_g0.copy()
+                lg[L.i_init] += self.P @ dX[0]  # λ̃ = λ + PΔx (rotated multipliers)
+                lg[L.i_dyn] += (dX[1:] @ self.P.T).reshape(-1)
+                sargs.update(lam_g0=lg, lam_x0=lam_w0)
+            t0 = time.perf_counter()
+            res = self._sqp(**sargs)
+            dt = time.perf_counter() - t0
+            st = self._sqp.stats()
+            if st.get("success", False) and np.all(np.isfinite(np.asarray(res["x"]))):
+                return self._solution(res, st, dt, raise_on_failure, "sqpmethod/qrqp", self.P, note)
+            note = f"sqpmethod failed ({st.get('return_status')}); fell back to Ipopt"
+            self._build_ipopt()
+            t0 = time.perf_counter()
+            res = self._ipopt(**dict(args, x0=w0))
+            dt += time.perf_counter() - t0
+            return self._solution(res, self._ipopt.stats(), dt, raise_on_failure, "ipopt", None, note)
         t0 = time.perf_counter()
-        res = self._nlp(x0=w0, p=x0, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg)
+        res = self._ipopt(**dict(args, x0=w0))
         dt = time.perf_counter() - t0
-        st = self._nlp.stats()
-        return self._solution(res, st, dt, raise_on_failure)
+        return self._solution(res, self._ipopt.stats(), dt, raise_on_failure, "ipopt", None, note)
 
-    def _solution(self, res, st, dt, raise_on_failure) -> OCPSolution:
+    def _solution(self, res, st, dt, raise_on_failure, solver: str, P, note: str) -> OCPSolution:
         L = self.layout
         w = np.asarray(res["x"]).reshape(-1)
         X, U, uN = L.unpack(w)
         lam, mu, nu_t = L.multipliers(res["lam_g"], res["lam_x"])
+        if P is not None:
+            lam = lam - (X - self.steady_state.x) @ P.T  # λ_k = λ̃_k - PΔx_k
         ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(w)))
         status = str(st.get("return_status", "unknown"))
-        msg = (f"{self.solver_name}: {status} after {st.get('iter_count', 0)} iterations"
-               if ok else f"{self.solver_name} failed: {status}")
+        its = int(st.get("iter_count", 0))
+        msg = (f"{solver}: {status} after {its} iterations" if ok else f"{solver} failed: {status}")
+        if note:
+            msg += f" ({note})"
         if not ok and raise_on_failure:
             raise SolverError(f"OCP (N={self.N}, scheme {self.scheme.value}) of {self.prob.name}: {msg}",
                               status)
         return OCPSolution(
-            x=X.copy(), u=U.copy(), lam=lam, mu=mu, cost=float(res["f"]), success=ok,
-            status=status, message=msg, solver=self.solver_name, solve_time=dt, scheme=self.scheme,
-            terminal_multiplier=nu_t, u_terminal=None if uN is None else uN.copy(),
-            iterations=int(st.get("iter_count", 0)),
+            x=X.copy(), u=U.copy(), lam=lam, mu=mu, cost=float(self._cost(X, U)), success=ok,
+            status=status, message=msg, solver=solver, solve_time=dt, scheme=self.scheme,
+            terminal_multiplier=nu_t, u_terminal=None if uN is None else uN.copy(), iterations=its,
         )
+
+    def _cost(self, X, U) -> float:
+        """``Σ ℓ + V_f`` of the original (unrotated) OCP."""
+        c = sum(float(self.prob.ell(X[k], U[k])) for k in range(self.N))
+        if self.scheme is Scheme.LINEAR_PENALTY:
+            c += float(self.steady_state.lam @ X[-1])
+        return c
+
+
+def shift_solution(sol: OCPSolution) -> OCPSolution:
+    """Shift a solution one step for warm-starting the next closed-loop OCP.
+
+    ``x_1..x_N, x_N``, ``u_1..u_{N-1}, u_{N-1}`` and likewise the multipliers.
+    """
+    from dataclasses import replace
+
+    sh = lambda a: np.vstack([a[1:], a[-1:]])
+    return replace(sol, x=sh(sol.x), u=sh(sol.u), lam=sh(sol.lam), mu=sh(sol.mu))
 
 
 def solve_ocp(prob: EconomicOCP, x0, N: int, scheme, steady_state: Optional[SteadyState] = None,

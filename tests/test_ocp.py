@@ -38,11 +38,15 @@ def test_layout_roundtrip():
 @pytest.mark.parametrize("scheme, x0", [("i", [0.3, 0.7]), ("ii", [0.2, 0.8]), ("iii", [0.2, 0.8]),
                                         ("ii", [0.9, 0.05]), ("iii", [0.05, 0.05])])
 @pytest.mark.parametrize("N", [5, 12])
-def test_euler_lagrange_residuals(cstr, cstr_ss, scheme, x0, N):
-    sol = lq.solve_ocp(cstr, x0, N, scheme, steady_state=cstr_ss)
+@pytest.mark.parametrize("method", ["sqp", "ipopt"])
+def test_euler_lagrange_residuals(cstr, cstr_ss, scheme, x0, N, method):
+    """Both methods; for "sqp" this also checks the rotated-multiplier map λ = λ̃ - PΔx."""
+    sol = lq.solve_ocp(cstr, x0, N, scheme, steady_state=cstr_ss, method=method)
     assert sol.success, sol.message
     assert sol.x.shape == (N + 1, 2) and sol.u.shape == (N, 1) and sol.lam.shape == (N + 1, 2)
-    assert sol.mu.shape == (N + 1, cstr.ng) and sol.solver == "ipopt" and sol.solve_time > 0
+    assert sol.mu.shape == (N + 1, cstr.ng) and sol.solve_time > 0
+    if method == "ipopt":
+        assert sol.solver == "ipopt"
     res = euler_lagrange_residuals(cstr, sol, scheme, x0, x_bar=cstr_ss.x, lam_bar=cstr_ss.lam)
     assert relative_residual(res, sol) < KKT_TOL, {k: float(np.abs(v).max()) for k, v in res.items()}
 
@@ -106,6 +110,35 @@ def test_infeasible_terminal_equality(cstr, cstr_ss):
     with pytest.raises(lq.SolverError, match="scheme i") as err:
         lq.solve_ocp(cstr, [0.2, 0.2], 8, "i", steady_state=cstr_ss, raise_on_failure=True)
     assert err.value.status == sol.status
+
+
+@pytest.mark.parametrize("scheme, x0", [("ii", [0.2, 0.8]), ("iii", [0.05, 0.05]), ("iii", [1.0, 1.0]),
+                                        ("i", [0.3, 0.7])])
+def test_sqp_and_ipopt_give_the_same_solution(cstr, cstr_ss, scheme, x0):
+    a = lq.solve_ocp(cstr, x0, 20, scheme, steady_state=cstr_ss, method="sqp")
+    b = lq.solve_ocp(cstr, x0, 20, scheme, steady_state=cstr_ss, method="ipopt")
+    assert a.success and b.success
+    np.testing.assert_allclose(a.u, b.u, atol=1e-6)
+    np.testing.assert_allclose(a.x, b.x, atol=1e-7)
+    if scheme != "i":  # (i): λ unique only modulo [1, 1] for the reactor
+        np.testing.assert_allclose(a.lam, b.lam, atol=1e-5)
+    assert a.cost == pytest.approx(b.cost, abs=1e-8)
+
+
+def test_shifted_warm_start_with_duals(cstr, cstr_ss):
+    s = lq.OCPSolver(cstr, 20, "iii", cstr_ss)
+    a = s.solve([0.2, 0.8])
+    x1 = a.x[1]
+    cold = s.solve(x1)
+    warm = s.solve(x1, warm_start=lq.shift_solution(a))
+    assert warm.success and warm.iterations <= cold.iterations
+    np.testing.assert_allclose(warm.u, cold.u, atol=1e-7)
+    np.testing.assert_allclose(warm.lam, cold.lam, atol=1e-6)
+
+
+def test_unknown_method(cstr, cstr_ss):
+    with pytest.raises(ModelError, match="unknown method 'newton'"):
+        lq.OCPSolver(cstr, 5, "ii", cstr_ss, method="newton")
 
 
 def test_solver_reuse_and_warm_start(cstr, cstr_ss):
