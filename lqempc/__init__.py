@@ -22,6 +22,9 @@ from .compare import LQComparison, compare_lq_nl
 from .assumptions import AssumptionReport, Check, check_assumptions
 from .invariance import InvarianceResult, adjoint_invariance
 from .turnpike import MultiplierEstimate, estimate_multiplier
+from .closed_loop import ClosedLoop, simulate_closed_loop
+from .horizon import MinTimeResult, MinTimeSolver, min_time_horizon
+from .sweep import HorizonStudy, grid_states, sobol_states, stabilizing_horizon
 from . import plotting
 
 try:
@@ -36,4 +39,6 @@ __all__ = [
     "QuadraticStorage", "quadratic_storage", "LQOCPSolver", "solve_lq_ocp", "LQComparison",
     "compare_lq_nl", "plotting", "AssumptionReport", "Check", "check_assumptions",
     "InvarianceResult", "adjoint_invariance", "MultiplierEstimate", "estimate_multiplier",
+    "ClosedLoop", "simulate_closed_loop", "MinTimeResult", "MinTimeSolver", "min_time_horizon",
+    "HorizonStudy", "grid_states", "sobol_states", "stabilizing_horizon",
 ]

@@ -139,6 +139,8 @@ class _Layout:
 
 
 METHODS = ("sqp", "ipopt")
+#: after this many consecutive SQP failures an OCPSolver uses Ipopt only
+MAX_SQP_FAILURES = 2
 
 
 class OCPSolver:
@@ -160,6 +162,8 @@ class OCPSolver:
         Extra Ipopt options (merged over lqempc's defaults).
     sqp_options : dict, optional
         Extra ``sqpmethod`` options.
+    storage : QuadraticStorage, optional
+        Storage for the rotation (computed by an SDP when omitted).
 
     Notes
     -----
@@ -189,7 +193,7 @@ class OCPSolver:
 
     def __init__(self, prob: EconomicOCP, N: int, scheme, steady_state: Optional[SteadyState] = None,
                  *, method: str = "sqp", ipopt_options: Optional[dict] = None,
-                 sqp_options: Optional[dict] = None):
+                 sqp_options: Optional[dict] = None, storage=None):
         if not isinstance(prob, EconomicOCP):
             raise ModelError(f"prob must be an EconomicOCP, got {type(prob).__name__}")
         if method not in METHODS:
@@ -218,11 +222,12 @@ class OCPSolver:
         self.P = None
         self.method = method
         self.note = ""
+        self._sqp_failures = 0  # consecutive; after MAX_SQP_FAILURES the solver uses Ipopt only
         if method == "sqp":
             from .dissipativity import quadratic_storage
             from .lq import linearize
 
-            st = quadratic_storage(linearize(prob, ss))
+            st = storage if storage is not None else quadratic_storage(linearize(prob, ss))
             if st.convexifies:
                 self.P = st.P
                 opts = {"qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False,
@@ -315,7 +320,7 @@ class OCPSolver:
                 raise ModelError(f"warm_start must have {L.nw} entries, got {w0.size}")
         args = dict(p=x0, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg)
         note = self.note
-        if self._sqp is not None:
+        if self._sqp is not None and self._sqp_failures < MAX_SQP_FAILURES:
             sargs = dict(args, x0=w0)
             if lam_g0 is not None:
                 dX = L.unpack(w0)[0] - self.steady_state.x
@@ -328,13 +333,18 @@ class OCPSolver:
             dt = time.perf_counter() - t0
             st = self._sqp.stats()
             if st.get("success", False) and np.all(np.isfinite(np.asarray(res["x"]))):
+                self._sqp_failures = 0
                 return self._solution(res, st, dt, raise_on_failure, "sqpmethod/qrqp", self.P, note)
+            self._sqp_failures += 1
             note = f"sqpmethod failed ({st.get('return_status')}); fell back to Ipopt"
             self._build_ipopt()
             t0 = time.perf_counter()
             res = self._ipopt(**dict(args, x0=w0))
             dt += time.perf_counter() - t0
             return self._solution(res, self._ipopt.stats(), dt, raise_on_failure, "ipopt", None, note)
+        if self._sqp is not None:
+            note = f"sqpmethod failed {MAX_SQP_FAILURES} times in a row; using Ipopt"
+            self._build_ipopt()
         t0 = time.perf_counter()
         res = self._ipopt(**dict(args, x0=w0))
         dt = time.perf_counter() - t0

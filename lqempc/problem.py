@@ -240,6 +240,16 @@ class EconomicOCP:
             x - self._xub, self._xlb - x, u - self._uub, self._ulb - u, self._h(x, u)
         )
 
+    def __reduce__(self):
+        """Pickle through the model's CasADi functions (serialised expression graphs).
+
+        User callables (lambdas, closures) need not be picklable: a model sent
+        to a worker process is rebuilt from ``f``, ``ℓ`` and ``h`` as CasADi
+        functions, which evaluate on symbols exactly like the originals.
+        """
+        return (_rebuild, (self._f, self._l, self._h if self.nh else None, self.nx, self.nu,
+                           (self._xlb, self._xub), (self._ulb, self._uub), self.name))
+
     def replace(self, **changes) -> "EconomicOCP":
         """Return a copy with some constructor arguments changed."""
         kw = dict(
@@ -252,6 +262,10 @@ class EconomicOCP:
 
     def __repr__(self) -> str:
         return f"EconomicOCP(name={self.name!r}, nx={self.nx}, nu={self.nu}, nh={self.nh})"
+
+
+def _rebuild(f, ell, h, nx, nu, xb, ub, name) -> EconomicOCP:
+    return EconomicOCP(f, ell, nx, nu, x_bounds=xb, u_bounds=ub, constraints=h, name=name)
 
 
 def check_state(prob: EconomicOCP, x0: object, name: str = "x0") -> np.ndarray:

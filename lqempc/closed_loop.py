@@ -1,0 +1,138 @@
+"""Closed-loop EMPC simulation (eq. sys_closed_loop)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from .exceptions import ModelError
+from .ocp import OCPSolver, shift_solution
+from .problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
+from .steady_state import SteadyState, solve_steady_state
+
+__all__ = ["ClosedLoop", "simulate_closed_loop"]
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """A closed-loop run ``x̂_{i+1} = f(x̂_i, κ(x̂_i))``.
+
+    Attributes
+    ----------
+    x : ndarray, shape (T+1, nx)
+    u : ndarray, shape (T, nu)
+        For the ``T <= steps`` steps taken.
+    success : bool
+        Every OCP along the run was solved.
+    deviation : float
+        Final ``|x̂_T - x̄|`` (Euclidean norm).
+    statuses : tuple of str
+        Solver status of each OCP (including a failed last one).
+    solvers : tuple of str
+        Which solver produced each step (``sqpmethod/qrqp`` or ``ipopt``).
+    failed_step : int or None
+        Index of the OCP that failed.
+    stopped_early : bool
+        The run stopped at a fixed point (``|x̂_{i+1} - x̂_i| <= fixed_point_tol``).
+    solve_times : ndarray
+        Wall time of each OCP solve.
+    scheme : Scheme
+    N : int
+    """
+
+    x: np.ndarray
+    u: np.ndarray
+    success: bool
+    deviation: float
+    statuses: tuple = ()
+    solvers: tuple = ()
+    failed_step: Optional[int] = None
+    stopped_early: bool = False
+    solve_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    scheme: Scheme = Scheme.FREE
+    N: int = 0
+
+    @property
+    def steps(self) -> int:
+        return self.u.shape[0]
+
+    def to_dict(self) -> dict:
+        return {"x": self.x.tolist(), "u": self.u.tolist(), "success": self.success,
+                "deviation": self.deviation, "statuses": list(self.statuses),
+                "failed_step": self.failed_step, "stopped_early": self.stopped_early,
+                "scheme": str(self.scheme), "N": self.N}
+
+
+def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int,
+                         steady_state: Optional[SteadyState] = None, *,
+                         solver: Optional[OCPSolver] = None, fixed_point_tol: Optional[float] = 1e-10,
+                         method: str = "sqp", warm_start: bool = True) -> ClosedLoop:
+    """Simulate the EMPC closed loop for up to ``steps`` steps.
+
+    Parameters
+    ----------
+    prob : EconomicOCP
+    x0 : array_like
+        Initial state ``x̂_0``.
+    N : int
+    scheme : Scheme or str
+    steps : int
+        Maximum number of steps (``>= 0``).
+    steady_state : SteadyState, optional
+    solver : OCPSolver, optional
+        A solver built for ``(prob, N, scheme)`` to reuse.
+    fixed_point_tol : float or None
+        Stop early once ``|x̂_{i+1} - x̂_i|_∞ <= fixed_point_tol`` (a fixed point
+        of the closed loop); ``None`` always runs all steps.
+    method : {"sqp", "ipopt"}
+        OCP method when ``solver`` is not given.
+    warm_start : bool
+        Warm-start each OCP from the shifted previous solution (primal and dual).
+
+    Returns
+    -------
+    ClosedLoop
+        A failed OCP ends the run with ``success=False`` and ``failed_step``.
+    """
+    N = check_horizon(N)
+    s = as_scheme(scheme)
+    x = check_state(prob, x0)
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+        raise ModelError(f"steps must be a non-negative integer, got {steps!r}")
+    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    if solver is None:
+        solver = OCPSolver(prob, N, s, ss, method=method)
+    elif solver.N != N or solver.scheme is not s:
+        raise ModelError(f"solver is for N={solver.N}, scheme {solver.scheme.value}; "
+                         f"asked for N={N}, scheme {s.value}")
+    xs, us, statuses, solvers, times = [x.copy()], [], [], [], []
+    guess = None
+    failed, early = None, False
+    for i in range(int(steps)):
+        sol = solver.solve(x, warm_start=guess)
+        statuses.append(sol.status)
+        solvers.append(sol.solver)
+        times.append(sol.solve_time)
+        if not sol.success:
+            failed = i
+            break
+        u = sol.u[0]
+        x_next = np.asarray(prob.f(x, u), float).reshape(-1)
+        # keep the state inside its box against round-off (bounds hold at k = 1 in the OCP)
+        x_next = np.clip(x_next, prob.x_lb, prob.x_ub)
+        us.append(u.copy())
+        xs.append(x_next)
+        guess = shift_solution(sol) if warm_start else None
+        if fixed_point_tol is not None and np.max(np.abs(x_next - x)) <= fixed_point_tol:
+            early = True
+            x = x_next
+            break
+        x = x_next
+    X = np.array(xs)
+    U = np.array(us).reshape(-1, prob.nu)
+    return ClosedLoop(x=X, u=U, success=failed is None, deviation=float(np.linalg.norm(X[-1] - ss.x)),
+                      statuses=tuple(statuses), solvers=tuple(solvers), failed_step=failed,
+                      stopped_early=early, solve_times=np.array(times), scheme=s, N=N)

@@ -1,0 +1,188 @@
+"""Minimum-time horizon of scheme (i) (eq. minN_ocp), decided robustly."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import casadi as ca
+import numpy as np
+
+from .exceptions import ModelError
+from .problem import EconomicOCP, check_horizon, check_state
+from .steady_state import SteadyState, solve_steady_state
+
+__all__ = ["MinTimeSolver", "min_time_horizon", "MinTimeResult", "DEFAULT_TOL"]
+
+#: default reachability tolerance on |x_N - x̄|_∞
+DEFAULT_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class MinTimeResult:
+    """``N`` (or None) with the phase-1 distances that decided it.
+
+    Attributes
+    ----------
+    N : int or None
+        Smallest ``N <= N_max`` with ``d(N) <= tol``.
+    distances : dict
+        ``{N: d(N)}`` for every horizon solved, ``d(N) = min |x_N - x̄|_∞``.
+    tol : float
+    statuses : dict
+        Ipopt status per horizon.
+    """
+
+    N: Optional[int]
+    distances: dict
+    tol: float
+    statuses: dict
+
+    def to_dict(self) -> dict:
+        return {"N": self.N, "tol": self.tol,
+                "distances": {str(k): float(v) for k, v in self.distances.items()}}
+
+
+class MinTimeSolver:
+    """Phase-1 problems ``d(N) = min |x_N - x̄|_∞`` s.t. dynamics and path constraints.
+
+    Parameters
+    ----------
+    prob : EconomicOCP
+    steady_state : SteadyState
+
+    Notes
+    -----
+    Instead of asking Ipopt whether ``x_N = x̄`` is feasible (it can report
+    local infeasibility on a feasible problem, and stop at a nearly feasible
+    point of an infeasible one), lqempc solves the always-feasible phase-1
+    problem
+
+    .. math:: d(N) = \\min_{x,u,t}\\; t \\quad\\text{s.t.}\\quad -t \\le x_N - x̄ \\le t,\\;
+              x_{k+1} = f(x_k,u_k),\\; g(x_k,u_k) \\le 0,
+
+    whose optimal value is a distance, and declares ``x̄`` reachable in
+    ``N`` steps when ``d(N) <= tol``.  Exact reachability is monotone in
+    ``N`` (stay at ``x̄`` with ``ū``); within a tolerance it is monotone too
+    whenever ``|f(x, ū) - x̄|_∞ <= |x - x̄|_∞`` near ``x̄`` (for the reactor
+    ``‖A‖_∞ = 1``, the uncontrollable direction contracts by 0.88).
+    :func:`min_time_horizon` therefore bisects over ``N`` and
+    checks the bracket ``d(N) <= tol < d(N - 1)`` it returns.  The answer
+    depends on ``tol`` wherever ``x̄`` is reached only asymptotically (the
+    reactor's ``x_A + x_B - 1`` contracts by at most 0.8 per step, so
+    off the line ``x_A + x_B = 1`` the minimal ``N`` grows like
+    ``log(tol)/log(0.8)``).  Each ``N`` gets one NLP, built once and cached.
+    """
+
+    def __init__(self, prob: EconomicOCP, steady_state: SteadyState, *, ipopt_options: Optional[dict] = None):
+        self.prob, self.ss = prob, steady_state
+        self._cache: dict = {}
+        self._opts = {"print_level": 0, "sb": "yes", "tol": 1e-12, "max_iter": 1000,
+                      "bound_relax_factor": 0.0}
+        self._opts.update(ipopt_options or {})
+
+    def _solver(self, N: int):
+        if N in self._cache:
+            return self._cache[N]
+        prob, ss = self.prob, self.ss
+        nx, nu, nh = prob.nx, prob.nu, prob.nh
+        X = ca.SX.sym("X", nx, N + 1)
+        U = ca.SX.sym("U", nu, N)
+        t = ca.SX.sym("t")
+        xhat = ca.SX.sym("xhat", nx)
+        g = [xhat - X[:, 0]]
+        for k in range(N):
+            g.append(prob.f(X[:, k], U[:, k]) - X[:, k + 1])
+        hs = [prob.h(X[:, k], U[:, k]) for k in range(N)]
+        e = X[:, N] - ss.x
+        g += [e - t, -e - t] + hs
+        w = ca.vertcat(ca.vec(X), ca.vec(U), t)
+        nlp = {"x": w, "p": xhat, "f": t, "g": ca.vertcat(*g)}
+        S = ca.nlpsol(f"mintime_{N}", "ipopt", nlp, {"ipopt": self._opts, "print_time": False,
+                                                      "error_on_fail": False})
+        n_eq = nx * (N + 1)
+        lbg = np.concatenate([np.zeros(n_eq), np.full(2 * nx + N * nh, -np.inf)])
+        ubg = np.zeros(n_eq + 2 * nx + N * nh)
+        inf = np.full(nx, np.inf)
+        lbx = np.concatenate([np.concatenate([-inf] + [prob.x_lb] * N), np.tile(prob.u_lb, N), [0.0]])
+        ubx = np.concatenate([np.concatenate([inf] + [prob.x_ub] * N), np.tile(prob.u_ub, N), [np.inf]])
+        self._cache[N] = (S, lbx, ubx, lbg, ubg)
+        return self._cache[N]
+
+    def distance(self, x0: np.ndarray, N: int) -> tuple[float, str]:
+        """``d(N)`` from ``x0`` and Ipopt's status (``inf`` when the solve fails)."""
+        S, lbx, ubx, lbg, ubg = self._solver(N)
+        prob, ss = self.prob, self.ss
+        X0 = np.tile(ss.x, (N + 1, 1)); X0[0] = x0
+        w0 = np.concatenate([X0.reshape(-1), np.tile(ss.u, N), [np.max(np.abs(x0 - ss.x))]])
+        res = S(x0=w0, p=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        st = S.stats()
+        w = np.asarray(res["x"]).reshape(-1)
+        if not st["success"] and st["return_status"] != "Solved_To_Acceptable_Level":
+            return float("inf"), st["return_status"]
+        # the distance actually attained by the returned trajectory (not the slack)
+        XN = w[N * prob.nx:(N + 1) * prob.nx]
+        # re-simulate from x0 with the returned inputs: the distance must be real
+        U = w[(N + 1) * prob.nx:(N + 1) * prob.nx + N * prob.nu].reshape(N, prob.nu)
+        x = np.asarray(x0, float)
+        for k in range(N):
+            x = np.asarray(prob.f(x, U[k]), float).reshape(-1)
+        d = max(float(np.max(np.abs(x - ss.x))), 0.0)
+        return d, st["return_status"]
+
+    def min_time(self, x0, N_max: int = 30, tol: float = DEFAULT_TOL) -> MinTimeResult:
+        """Smallest ``N <= N_max`` with ``d(N) <= tol`` by bisection (see class Notes)."""
+        x0 = check_state(self.prob, x0)
+        N_max = check_horizon(N_max, "N_max")
+        if not (tol > 0 and np.isfinite(tol)):
+            raise ModelError(f"tol must be a positive number, got {tol!r}")
+        dist, stat = {}, {}
+
+        def reach(N):
+            if N not in dist:
+                dist[N], stat[N] = self.distance(x0, N)
+            return dist[N] <= tol
+
+        if np.max(np.abs(x0 - self.ss.x)) <= tol:
+            return MinTimeResult(0, {0: float(np.max(np.abs(x0 - self.ss.x)))}, tol, {})
+        if not reach(N_max):
+            return MinTimeResult(None, dist, tol, stat)
+        lo, hi = 0, N_max  # invariant: not reachable at lo (or lo = 0), reachable at hi
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if reach(mid):
+                hi = mid
+            else:
+                lo = mid
+        return MinTimeResult(hi, dist, tol, stat)
+
+
+def min_time_horizon(prob: EconomicOCP, x0, N_max: int = 30, steady_state: Optional[SteadyState] = None,
+                     *, tol: float = DEFAULT_TOL, solver: Optional[MinTimeSolver] = None,
+                     full: bool = False):
+    """The minimal horizon ``N_x̄⁰(x̂)`` of scheme (i) (eq. minN_ocp), or ``None``.
+
+    Parameters
+    ----------
+    prob : EconomicOCP
+    x0 : array_like
+    N_max : int
+        Largest horizon tried; ``None`` is returned when ``d(N_max) > tol``.
+    steady_state : SteadyState, optional
+    tol : float
+        ``x̄`` counts as reached when ``|x_N - x̄|_∞ <= tol`` along the
+        re-simulated phase-1 trajectory.
+    solver : MinTimeSolver, optional
+        Reuse its cached NLPs across initial states.
+    full : bool
+        Return the :class:`MinTimeResult` (with the distances) instead of ``N``.
+
+    Returns
+    -------
+    int or None (or MinTimeResult)
+        ``0`` when ``x̂`` is already within ``tol`` of ``x̄``.
+    """
+    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    solver = solver if solver is not None else MinTimeSolver(prob, ss)
+    res = solver.min_time(x0, N_max, tol)
+    return res if full else res.N

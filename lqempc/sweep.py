@@ -1,0 +1,349 @@
+"""Sampled sweeps over (horizon, initial state): parallel, resumable, with progress.
+
+The work unit is one closed loop for one ``(N, x̂_0)``.  It runs on any
+:class:`concurrent.futures.Executor`: a process pool over the cores by
+default, or a Dask ``distributed`` client's ``client.get_executor()`` for a
+cluster.  **How a model reaches the workers:** an :class:`EconomicOCP`
+pickles through its CasADi functions (serialised expression graphs), so any
+model — lambdas included — can be shipped; each worker process keeps the
+OCP solvers it has built in a cache keyed by the model's fingerprint, so a
+solver is built once per (worker, N, scheme) and not once per sample.
+
+With ``store="study.sqlite"`` each finished sample is committed to SQLite the
+moment its result arrives; running the same study again skips the samples
+already stored and computes only the rest.  A different study on the same
+file is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import pickle
+import sqlite3
+import sys
+import time
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from typing import Iterable, Optional, Sequence
+
+import numpy as np
+
+from .exceptions import ModelError
+from .problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
+from .steady_state import SteadyState, solve_steady_state
+
+__all__ = ["HorizonStudy", "stabilizing_horizon", "grid_states", "sobol_states", "StudyStore",
+           "fit_exponential"]
+
+
+# -- initial states ----------------------------------------------------------------
+def grid_states(prob: EconomicOCP, n: int | Sequence[int] = 11, *, lb=None, ub=None) -> np.ndarray:
+    """A regular grid over the state box (the x-projection of Z's box).
+
+    Parameters
+    ----------
+    n : int or sequence of int
+        Points per axis.
+    lb, ub : array_like, optional
+        Override the box (needed when state bounds are infinite).
+    """
+    lo = np.asarray(prob.x_lb if lb is None else lb, float)
+    hi = np.asarray(prob.x_ub if ub is None else ub, float)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise ModelError("grid_states needs a finite box: pass lb and ub")
+    ns = [int(n)] * prob.nx if np.isscalar(n) else [int(k) for k in n]
+    axes = [np.linspace(a, b, k) for a, b, k in zip(lo, hi, ns)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, prob.nx)
+
+
+def sobol_states(prob: EconomicOCP, n: int, *, seed: int = 0, lb=None, ub=None) -> np.ndarray:
+    """``n`` scrambled Sobol points in the state box, deterministic by ``seed``."""
+    from scipy.stats import qmc
+
+    lo = np.asarray(prob.x_lb if lb is None else lb, float)
+    hi = np.asarray(prob.x_ub if ub is None else ub, float)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise ModelError("sobol_states needs a finite box: pass lb and ub")
+    import warnings
+
+    with warnings.catch_warnings():  # n need not be a power of 2 for a sample of states
+        warnings.simplefilter("ignore", UserWarning)
+        pts = qmc.Sobol(d=prob.nx, scramble=True, seed=seed).random(n)
+    return qmc.scale(pts, lo, hi)
+
+
+def fit_exponential(N: Sequence[float], rho: Sequence[float]) -> dict:
+    """Least-squares fit ``ρ ≈ c e^{-a N}`` on ``log ρ`` (positive finite values only)."""
+    N = np.asarray(N, float)
+    r = np.asarray(rho, float)
+    ok = np.isfinite(r) & (r > 0)
+    if ok.sum() < 2:
+        return {"c": float("nan"), "a": float("nan"), "points": int(ok.sum())}
+    slope, icpt = np.polyfit(N[ok], np.log(r[ok]), 1)
+    return {"c": float(np.exp(icpt)), "a": float(-slope), "points": int(ok.sum())}
+
+
+# -- worker side ----------------------------------------------------------------------
+_WORKER_CACHE: dict = {}
+
+
+def _run_sample(payload: dict) -> dict:
+    """One closed loop; runs in a worker process (or inline)."""
+    from .closed_loop import simulate_closed_loop
+    from .ocp import OCPSolver
+
+    key = payload["model_key"]
+    if ("model", key) not in _WORKER_CACHE:
+        _WORKER_CACHE[("model", key)] = pickle.loads(payload["model"])
+    prob = _WORKER_CACHE[("model", key)]
+    ss = payload["steady_state"]
+    N, scheme, method = payload["N"], payload["scheme"], payload["method"]
+    skey = ("solver", key, N, scheme, method)
+    if skey not in _WORKER_CACHE:
+        _WORKER_CACHE[skey] = OCPSolver(prob, N, scheme, ss, method=method, storage=payload["storage"])
+    t0 = time.perf_counter()
+    cl = simulate_closed_loop(prob, payload["x0"], N, scheme, payload["steps"], ss,
+                              solver=_WORKER_CACHE[skey], fixed_point_tol=payload["fixed_point_tol"])
+    return {"N": N, "idx": payload["idx"], "x0": list(map(float, payload["x0"])),
+            "success": bool(cl.success), "deviation": float(cl.deviation), "steps": int(cl.steps),
+            "stopped_early": bool(cl.stopped_early), "failed_step": cl.failed_step,
+            "status": cl.statuses[-1] if cl.statuses else "", "x_final": cl.x[-1].tolist(),
+            "fallbacks": int(sum(s == "ipopt" for s in cl.solvers)) if method == "sqp" else 0,
+            "solves": len(cl.statuses), "time": time.perf_counter() - t0, "pid": os.getpid()}
+
+
+# -- store ----------------------------------------------------------------------------
+class StudyStore:
+    """SQLite file holding one study's settings and its finished samples.
+
+    Notes
+    -----
+    Table ``meta`` keeps the study fingerprint; table ``samples`` has one row
+    per ``(N, idx)`` (primary key, so a sample can never be stored twice),
+    committed as soon as it is written.
+    """
+
+    def __init__(self, path: str, fingerprint: dict):
+        self.path = str(path)
+        self.con = sqlite3.connect(self.path, timeout=30)
+        self.con.execute("PRAGMA journal_mode=WAL")
+        self.con.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
+        self.con.execute("CREATE TABLE IF NOT EXISTS samples (N INTEGER, idx INTEGER, result TEXT, "
+                         "PRIMARY KEY (N, idx))")
+        self.con.commit()
+        fp = json.dumps(fingerprint, sort_keys=True)
+        row = self.con.execute("SELECT value FROM meta WHERE key='study'").fetchone()
+        if row is None:
+            self.con.execute("INSERT INTO meta VALUES ('study', ?)", (fp,))
+            self.con.commit()
+        elif row[0] != fp:
+            old = json.loads(row[0])
+            diff = sorted(k for k in set(old) | set(fingerprint) if old.get(k) != json.loads(fp).get(k))
+            self.con.close()
+            raise ModelError(f"{self.path} holds a different study (differs in: {', '.join(diff)}); "
+                             "use another file or delete it")
+
+    def done(self) -> dict:
+        return {(n, i): json.loads(r) for n, i, r in self.con.execute("SELECT N, idx, result FROM samples")}
+
+    def add(self, result: dict) -> None:
+        self.con.execute("INSERT INTO samples VALUES (?, ?, ?)",
+                         (int(result["N"]), int(result["idx"]), json.dumps(result)))
+        self.con.commit()
+
+    def close(self) -> None:
+        self.con.close()
+
+
+# -- the study ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class HorizonStudy:
+    """Closed loops for every (N, initial state) of one scheme.
+
+    Attributes
+    ----------
+    scheme : Scheme
+    N_values : tuple of int
+    initial_states : ndarray
+    results : dict
+        ``(N, idx) → dict`` with ``success``, ``deviation``, ``steps``,
+        ``status``, ``x_final``, … of each closed loop.
+    steps : int
+    computed, resumed : int
+        Samples computed in this call, and taken from the store.
+    """
+
+    scheme: Scheme
+    N_values: tuple
+    initial_states: np.ndarray
+    results: dict
+    steps: int
+    computed: int = 0
+    resumed: int = 0
+    settings: dict = field(default_factory=dict)
+
+    def sample(self, N: int, idx: int) -> dict:
+        return self.results[(int(N), int(idx))]
+
+    def feasible_states(self) -> np.ndarray:
+        """Indices of initial states whose closed loop succeeded for some N."""
+        return np.array(sorted({i for (n, i), r in self.results.items() if r["success"]}), int)
+
+    def deviation(self, N: int, *, feasible_only: bool = True) -> float:
+        """Worst eventual deviation ``|x̂_T - x̄|`` over the initial states at horizon ``N``.
+
+        Failed closed loops count as ``inf``; with ``feasible_only`` states
+        that failed for every N in the study are left out.
+        """
+        idx = self.feasible_states() if feasible_only else np.arange(len(self.initial_states))
+        if idx.size == 0:
+            return float("inf")
+        vals = [self.results[(int(N), int(i))] for i in idx]
+        return float(max(r["deviation"] if r["success"] else np.inf for r in vals))
+
+    def deviations(self, **kw) -> dict:
+        return {int(N): self.deviation(N, **kw) for N in self.N_values}
+
+    def minimal_horizon(self, rho: float, *, feasible_only: bool = True) -> Optional[int]:
+        """Smallest N of the study such that for it and every larger N in the study the
+        worst eventual deviation is ``<= rho`` (None if there is none)."""
+        Ns = sorted(self.N_values)
+        best = None
+        for N in reversed(Ns):
+            if self.deviation(N, feasible_only=feasible_only) <= rho:
+                best = N
+            else:
+                break
+        return best
+
+    def fit(self) -> dict:
+        """``c e^{-aN}`` fitted to ``deviation(N)`` (meaningful for scheme (ii))."""
+        d = self.deviations()
+        return fit_exponential(list(d), list(d.values()))
+
+    def to_dict(self) -> dict:
+        return {"scheme": str(self.scheme), "N_values": list(self.N_values),
+                "initial_states": np.asarray(self.initial_states).tolist(), "steps": self.steps,
+                "deviation": {str(k): (None if not np.isfinite(v) else v) for k, v in self.deviations().items()},
+                "fit": self.fit(), "computed": self.computed, "resumed": self.resumed,
+                "settings": self.settings,
+                "samples": [self.results[k] for k in sorted(self.results)]}
+
+
+def _fingerprint(prob_bytes: bytes, scheme: Scheme, N_values, X0, steps, fixed_point_tol, method, ss) -> dict:
+    return {"model": hashlib.sha256(prob_bytes).hexdigest(), "scheme": scheme.value,
+            "N_values": [int(n) for n in N_values], "steps": int(steps),
+            "initial_states": hashlib.sha256(np.ascontiguousarray(X0, float).tobytes()).hexdigest(),
+            "n_states": int(len(X0)), "fixed_point_tol": fixed_point_tol, "method": method,
+            "x_bar": [round(float(v), 10) for v in ss.x]}
+
+
+def stabilizing_horizon(prob: EconomicOCP, scheme, initial_states, N_values: Iterable[int],
+                        steady_state: Optional[SteadyState] = None, executor: Optional[Executor] = None,
+                        store: Optional[str] = None, *, steps: int = 300, fixed_point_tol: float = 1e-10,
+                        method: str = "sqp", quiet: bool = False, workers: Optional[int] = None,
+                        serial: bool = False) -> HorizonStudy:
+    """Closed loops of one scheme for every (N, initial state); eq. Nstar_stab–Nstar_astab sampled.
+
+    Parameters
+    ----------
+    prob : EconomicOCP
+    scheme : Scheme or str
+    initial_states : array_like, shape (M, nx)
+        The sample ``X̃_0`` (see :func:`grid_states`, :func:`sobol_states`).
+    N_values : iterable of int
+    steady_state : SteadyState, optional
+    executor : concurrent.futures.Executor, optional
+        Where the samples run; default a process pool with ``workers``
+        processes (``os.cpu_count()``).  For a cluster pass
+        ``distributed.Client(...).get_executor()``.
+    store : str, optional
+        SQLite file; finished samples are committed at once and skipped when
+        the same study runs again.
+    steps : int
+        Closed-loop length ``N_cl`` (runs stop earlier at a fixed point).
+    fixed_point_tol : float
+    method : {"sqp", "ipopt"}
+    quiet : bool
+        No progress bar (it shows only when stderr is a terminal anyway).
+    serial : bool
+        Run in this process, no executor.
+
+    Returns
+    -------
+    HorizonStudy
+
+    Notes
+    -----
+    The paper approximates the minimal stabilizing horizon by
+    ``max_j N(x_0^j)`` over a sample.  For (ii) and (iii) the eventual
+    deviation ``|x̂_{N_cl} - x̄|`` is recorded per (N, x̂_0);
+    :meth:`HorizonStudy.minimal_horizon` gives the smallest ``N`` that keeps
+    it below ``ρ`` for all sampled states.  For (i) a closed loop fails when
+    its first OCP is infeasible (``x_N = x̄`` unreachable in N steps).
+    """
+    s = as_scheme(scheme)
+    Ns = tuple(sorted({check_horizon(int(n)) if not isinstance(n, bool) else check_horizon(n) for n in N_values}))
+    X0 = np.atleast_2d(np.asarray(initial_states, float))
+    if X0.shape[1] != prob.nx:
+        raise ModelError(f"initial_states must have shape (M, {prob.nx}), got {X0.shape}")
+    for x in X0:
+        check_state(prob, x, "initial state")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+        raise ModelError(f"steps must be a non-negative integer, got {steps!r}")
+    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    storage = None
+    if method == "sqp":
+        from .dissipativity import quadratic_storage
+        from .lq import linearize
+
+        storage = quadratic_storage(linearize(prob, ss))
+    prob_bytes = pickle.dumps(prob)
+    model_key = hashlib.sha256(prob_bytes).hexdigest()
+    fp = _fingerprint(prob_bytes, s, Ns, X0, steps, fixed_point_tol, method, ss)
+    db = StudyStore(store, fp) if store is not None else None
+    results = db.done() if db is not None else {}
+    resumed = len(results)
+    todo = [(N, i) for N in Ns for i in range(len(X0)) if (N, i) not in results]
+    payloads = [{"model": prob_bytes, "model_key": model_key, "steady_state": ss, "storage": storage,
+                 "N": N, "scheme": s.value, "method": method, "x0": X0[i], "idx": i, "steps": int(steps),
+                 "fixed_point_tol": fixed_point_tol} for N, i in todo]
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(Ns) * len(X0), initial=resumed, desc=f"scheme ({s.value})", unit="loop",
+               disable=quiet or not sys.stderr.isatty(), leave=False)
+    computed = 0
+    own = None
+    try:
+        if serial or not payloads:
+            for p in payloads:
+                r = _run_sample(p)
+                results[(r["N"], r["idx"])] = r
+                if db is not None:
+                    db.add(r)
+                computed += 1
+                bar.update(1)
+        else:
+            ex = executor
+            if ex is None:
+                own = ex = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1)
+            futs = [ex.submit(_run_sample, p) for p in payloads]
+            for f in as_completed(futs):
+                r = f.result()
+                results[(r["N"], r["idx"])] = r
+                if db is not None:
+                    db.add(r)  # committed at once: an interrupted study loses nothing finished
+                computed += 1
+                bar.update(1)
+    finally:
+        bar.close()
+        if own is not None:
+            own.shutdown(wait=True, cancel_futures=True)
+        if db is not None:
+            db.close()
+    return HorizonStudy(scheme=s, N_values=Ns, initial_states=X0, results=results, steps=int(steps),
+                        computed=computed, resumed=resumed,
+                        settings={"steps": int(steps), "fixed_point_tol": fixed_point_tol,
+                                  "method": method})
