@@ -46,6 +46,62 @@ def bench_lq(repeats: int) -> None:
             print(f"{N:>4} {solver:>9} {1e3 * t_setup:>11.2f} {1e3 * t_solve:>14.3f} {1e3 * t_nl:>15.2f} {t_nl / t_solve:>13.1f}")
 
 
+def bench_closed_loop(repeats: int) -> None:
+    """Closed-loop step time: default method (rotated SQP) against plain Ipopt with default options."""
+    import casadi as ca
+
+    prob = lq.models.cstr()
+    ss = lq.solve_steady_state(prob)
+    x0 = np.array([0.2, 0.8])
+    steps = 40
+    print(f"\nClosed loop, reactor, scheme (iii), x0 = {x0.tolist()}, {steps} steps, median step time")
+    print(f"{'N':>4} {'method':>28} {'step [ms]':>10} {'speed-up':>9} {'max |Δu| vs plain':>19}")
+    for N in (20, 80):
+        plain = lq.OCPSolver(prob, N, "iii", ss, method="ipopt",
+                             ipopt_options={"tol": 1e-8, "bound_relax_factor": 1e-8, "mu_strategy": "monotone"})
+        # "plain Ipopt with default options": lqempc's tighter defaults undone, primal warm start only
+        runs = {}
+        for name, solver, warm in (("plain Ipopt (defaults)", plain, "primal"),
+                                   ("lqempc ipopt (tight, warm)", lq.OCPSolver(prob, N, "iii", ss, method="ipopt"), "full"),
+                                   ("lqempc default (SQP)", lq.OCPSolver(prob, N, "iii", ss), "full")):
+            best = None
+            for _ in range(max(1, repeats // 5)):
+                x, guess, us, ts = x0.copy(), None, [], []
+                for i in range(steps):
+                    sol = solver.solve(x, warm_start=guess)
+                    ts.append(sol.solve_time)
+                    us.append(sol.u[0, 0])
+                    sh = lq.shift_solution(sol)
+                    guess = sh if warm == "full" else solver.layout.pack(sh.x, sh.u, sh.u_terminal)
+                    x = np.asarray(prob.f(x, sol.u[0]), float).ravel()
+                t = statistics.median(ts)
+                best = t if best is None else min(best, t)
+            runs[name] = (best, np.array(us))
+        t0, u0 = runs["plain Ipopt (defaults)"]
+        for name, (t, u) in runs.items():
+            print(f"{N:>4} {name:>28} {1e3 * t:>10.3f} {t0 / t:>9.1f} {np.abs(u - u0).max():>19.2e}")
+
+
+def bench_sweep(repeats: int) -> None:
+    """Sweep throughput (closed-loop OCP solves per second) with 1 and 2 worker processes."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    prob = lq.models.cstr()
+    ss = lq.solve_steady_state(prob)
+    X0 = lq.sobol_states(prob, 8, seed=0)
+    Ns = tuple(range(1, 9))
+    print(f"\nSweep, reactor, scheme (ii), {len(X0)} states x {len(Ns)} horizons, closed loops to a fixed point")
+    print(f"{'workers':>8} {'wall [s]':>9} {'OCP solves':>11} {'solves/s':>9}")
+    for w in (1, 2):
+        with ProcessPoolExecutor(w) as ex:
+            ex.submit(int, 0).result()  # start the workers before timing
+            t0 = time.perf_counter()
+            hs = lq.stabilizing_horizon(prob, "ii", X0, Ns, steady_state=ss, executor=ex, quiet=True)
+            dt = time.perf_counter() - t0
+        n = sum(r["solves"] for r in hs.results.values())
+        print(f"{w:>8} {dt:>9.2f} {n:>11d} {n / dt:>9.0f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--section", default="all", choices=["lq", "closed-loop", "sweep", "all"])
@@ -53,6 +109,10 @@ def main() -> None:
     args = ap.parse_args()
     if args.section in ("lq", "all"):
         bench_lq(args.repeats)
+    if args.section in ("closed-loop", "all"):
+        bench_closed_loop(args.repeats)
+    if args.section in ("sweep", "all"):
+        bench_sweep(args.repeats)
 
 
 if __name__ == "__main__":
