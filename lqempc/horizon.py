@@ -12,7 +12,7 @@ from .exceptions import ModelError
 from .problem import EconomicOCP, check_horizon, check_state
 from .steady_state import SteadyState, solve_steady_state
 
-__all__ = ["MinTimeSolver", "min_time_horizon", "MinTimeResult", "DEFAULT_TOL"]
+__all__ = ["MinTimeSolver", "min_time_horizon", "min_time_map", "MinTimeResult", "DEFAULT_TOL"]
 
 #: default reachability tolerance on |x_N - x̄|_∞
 DEFAULT_TOL = 1e-6
@@ -186,3 +186,71 @@ def min_time_horizon(prob: EconomicOCP, x0, N_max: int = 30, steady_state: Optio
     solver = solver if solver is not None else MinTimeSolver(prob, ss)
     res = solver.min_time(x0, N_max, tol)
     return res if full else res.N
+
+
+_WORKER: dict = {}
+
+
+def _min_time_task(payload: dict) -> list:
+    import pickle
+
+    key = payload["model_key"]
+    if key not in _WORKER:
+        _WORKER[key] = MinTimeSolver(pickle.loads(payload["model"]), payload["steady_state"])
+    S = _WORKER[key]
+    return [(i, S.min_time(x, payload["N_max"], payload["tol"])) for i, x in payload["states"]]
+
+
+def min_time_map(prob: EconomicOCP, states, N_max: int = 30, steady_state: Optional[SteadyState] = None,
+                 *, tol: float = DEFAULT_TOL, executor=None, serial: bool = False, quiet: bool = True,
+                 chunk: int = 8) -> list:
+    """:func:`min_time_horizon` for many initial states, on an executor.
+
+    Returns
+    -------
+    list of MinTimeResult
+        In the order of ``states``.  The model reaches the workers by pickling
+        (see :mod:`lqempc.sweep`); each worker builds its phase-1 NLPs once.
+    """
+    import hashlib
+    import os
+    import pickle
+    import sys
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from tqdm.auto import tqdm
+
+    X = np.atleast_2d(np.asarray(states, float))
+    for x in X:
+        check_state(prob, x, "initial state")
+    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    b = pickle.dumps(prob)
+    key = hashlib.sha256(b).hexdigest()
+    items = list(enumerate(X))
+    payloads = [{"model": b, "model_key": key, "steady_state": ss, "N_max": int(N_max), "tol": float(tol),
+                 "states": items[j:j + chunk]} for j in range(0, len(items), chunk)]
+    out: list = [None] * len(X)
+    bar = tqdm(total=len(X), desc="min-time (i)", unit="state", disable=quiet or not sys.stderr.isatty(),
+               leave=False)
+    own = None
+    try:
+        if serial:
+            for p in payloads:
+                for i, r in _min_time_task(p):
+                    out[i] = r
+                bar.update(len(p["states"]))
+        else:
+            ex = executor
+            if ex is None:
+                own = ex = ProcessPoolExecutor(os.cpu_count() or 1)
+            futs = [ex.submit(_min_time_task, p) for p in payloads]
+            for f in as_completed(futs):
+                res = f.result()
+                for i, r in res:
+                    out[i] = r
+                bar.update(len(res))
+    finally:
+        bar.close()
+        if own is not None:
+            own.shutdown()
+    return out
