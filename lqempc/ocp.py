@@ -216,6 +216,10 @@ class OCPSolver:
         self._ubw = L.pack(np.vstack([inf] + [prob.x_ub] * N), np.tile(prob.u_ub, (N, 1)), prob.u_ub)
         self._ipopt_opts = {"print_level": 0, "sb": "yes", "tol": 1e-10, "max_iter": 500,
                             "bound_relax_factor": 0.0, "mu_strategy": "adaptive"}
+        if te:
+            # x_N = x̄ is rank-deficient whenever (A, B) has uncontrollable modes (the reactor):
+            # always regularise the constraint block of Ipopt's KKT system
+            self._ipopt_opts["perturb_always_cd"] = "yes"
         self._ipopt_opts.update(ipopt_options or {})
         self._ipopt = None
         self._sqp = None

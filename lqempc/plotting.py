@@ -132,6 +132,16 @@ def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=("$
     vals = np.array([np.nan if v is None else v for v in values], float)
     fig, ax = plt.subplots(figsize=(5.2, 4.4))
     feas = np.isfinite(vals)
+    if pts.shape[1] == 1:  # one state: N against x̂
+        ax.plot(pts[feas, 0], vals[feas], "s", ms=5, label=r"$N^0_{\bar x}(\hat x)$")
+        ax.plot(pts[~feas, 0], np.full((~feas).sum(), N_max + 1), "x", c="red",
+                label=rf"infeasible for $N \leq {N_max}$")
+        ax.set_xlabel(r"$\hat x$")
+        ax.set_ylabel(r"$N^0_{\bar x}(\hat x)$")
+        ax.set_title(rf"Minimal horizon of scheme (i), $|x_N-\bar x|_\infty \leq {tol:.0e}$", fontsize=9)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        return fig
     if feas.any():
         sc = ax.scatter(pts[feas, 0], pts[feas, 1], c=vals[feas], cmap="viridis", s=28, marker="s")
         fig.colorbar(sc, ax=ax, label=r"$N^0_{\bar x}(\hat x)$")
