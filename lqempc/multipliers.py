@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["bound_multipliers", "split_two_sided"]
+__all__ = ["bound_multipliers", "split_two_sided", "unrotate_adjoints", "rotate_adjoints"]
 
 
 def split_two_sided(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -26,3 +26,18 @@ def bound_multipliers(lam_x: np.ndarray, lam_u: np.ndarray) -> np.ndarray:
     xu, xl = split_two_sided(lam_x)
     uu, ul = split_two_sided(lam_u)
     return np.concatenate([xu, xl, uu, ul])
+
+
+def unrotate_adjoints(lam_rot: np.ndarray, dX: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Adjoints of the original problem from those of the storage-rotated one.
+
+    A rotation by ``½ΔxᵀPΔx`` (see :mod:`lqempc.qp` and :class:`lqempc.OCPSolver`)
+    shifts the adjoints by the storage gradient: ``λ_k = λ̃_k - P Δx_k``,
+    ``k = 0..N``; ``μ`` and ``ν`` are unchanged.
+    """
+    return np.asarray(lam_rot, float) - np.asarray(dX, float) @ np.asarray(P, float).T
+
+
+def rotate_adjoints(lam: np.ndarray, dX: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`unrotate_adjoints`: ``λ̃_k = λ_k + P Δx_k``."""
+    return np.asarray(lam, float) + np.asarray(dX, float) @ np.asarray(P, float).T

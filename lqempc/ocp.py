@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 
 from .exceptions import ModelError, SolverError
-from .multipliers import split_two_sided
+from .multipliers import rotate_adjoints, split_two_sided, unrotate_adjoints
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
 from .steady_state import SteadyState, solve_steady_state
 
@@ -328,9 +328,10 @@ class OCPSolver:
             sargs = dict(args, x0=w0)
             if lam_g0 is not None:
                 dX = L.unpack(w0)[0] - self.steady_state.x
+                lam_rot = rotate_adjoints(warm_start.lam, dX, self.P)
                 lg = lam_g0.copy()
-                lg[L.i_init] += self.P @ dX[0]  # λ̃ = λ + PΔx (rotated multipliers)
-                lg[L.i_dyn] += (dX[1:] @ self.P.T).reshape(-1)
+                lg[L.i_init] = lam_rot[0]
+                lg[L.i_dyn] = lam_rot[1:].reshape(-1)
                 sargs.update(lam_g0=lg, lam_x0=lam_w0)
             t0 = time.perf_counter()
             res = self._sqp(**sargs)
@@ -359,8 +360,11 @@ class OCPSolver:
         w = np.asarray(res["x"]).reshape(-1)
         X, U, uN = L.unpack(w)
         lam, mu, nu_t = L.multipliers(res["lam_g"], res["lam_x"])
+        cost = float(res["f"])
         if P is not None:
-            lam = lam - (X - self.steady_state.x) @ P.T  # λ_k = λ̃_k - PΔx_k
+            dX = X - self.steady_state.x
+            lam = unrotate_adjoints(lam, dX, P)
+            cost -= 0.5 * float(dX[0] @ P @ dX[0])  # the rotation sums to ½Δx_0ᵀPΔx_0
         ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(w)))
         status = str(st.get("return_status", "unknown"))
         its = int(st.get("iter_count", 0))
@@ -371,17 +375,10 @@ class OCPSolver:
             raise SolverError(f"OCP (N={self.N}, scheme {self.scheme.value}) of {self.prob.name}: {msg}",
                               status)
         return OCPSolution(
-            x=X.copy(), u=U.copy(), lam=lam, mu=mu, cost=float(self._cost(X, U)), success=ok,
+            x=X.copy(), u=U.copy(), lam=lam, mu=mu, cost=cost, success=ok,
             status=status, message=msg, solver=solver, solve_time=dt, scheme=self.scheme,
             terminal_multiplier=nu_t, u_terminal=None if uN is None else uN.copy(), iterations=its,
         )
-
-    def _cost(self, X, U) -> float:
-        """``Σ ℓ + V_f`` of the original (unrotated) OCP."""
-        c = sum(float(self.prob.ell(X[k], U[k])) for k in range(self.N))
-        if self.scheme is Scheme.LINEAR_PENALTY:
-            c += float(self.steady_state.lam @ X[-1])
-        return c
 
 
 def shift_solution(sol: OCPSolution) -> OCPSolution:

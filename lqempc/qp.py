@@ -31,6 +31,7 @@ import scipy.sparse as sp
 from .dissipativity import QuadraticStorage, quadratic_storage, rotation_hessian
 from .exceptions import ModelError, SolverError
 from .lq import LQApproximation
+from .multipliers import unrotate_adjoints
 from .ocp import OCPSolution
 from .problem import Scheme, as_scheme, check_horizon
 
@@ -219,7 +220,7 @@ class LQOCPSolver:
         dU = y[nX:nX + nU].reshape(N, nu)
         # multipliers of the rotated QP (both solvers: Lagrangian + multᵀ(A y - b))
         lam_t = np.vstack([-mult[:nx], mult[nx:nx + N * nx].reshape(N, nx)])
-        lam = lam_t - dX @ P.T  # λ_k = λ̃_k - P Δx_k (module docstring)
+        lam = unrotate_adjoints(lam_t, dX, P)  # λ_k = λ̃_k - P Δx_k (module docstring)
         ng = lqa.C.shape[0]
         mu = np.zeros((N + 1, ng))
         mu[self._imap] = np.maximum(mult[self._n_eq:], 0.0)

@@ -285,7 +285,7 @@ def stabilizing_horizon(prob: EconomicOCP, scheme, initial_states, N_values: Ite
     its first OCP is infeasible (``x_N = x̄`` unreachable in N steps).
     """
     s = as_scheme(scheme)
-    Ns = tuple(sorted({check_horizon(int(n)) if not isinstance(n, bool) else check_horizon(n) for n in N_values}))
+    Ns = tuple(sorted({check_horizon(n, "each of N_values") for n in N_values}))
     X0 = np.atleast_2d(np.asarray(initial_states, float))
     if X0.shape[1] != prob.nx:
         raise ModelError(f"initial_states must have shape (M, {prob.nx}), got {X0.shape}")
