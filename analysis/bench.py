@@ -32,18 +32,22 @@ def bench_lq(repeats: int) -> None:
     lqa = lq.linearize(prob, ss)
     storage = lq.quadratic_storage(lqa)
     x0 = np.array([0.3, 0.6])
-    print("LQ-OCP (scheme iii) against one nonlinear solve, reactor, x0 = [0.3, 0.6]")
-    print(f"{'N':>4} {'solver':>9} {'setup [ms]':>11} {'re-solve [ms]':>14} {'Ipopt NLP [ms]':>15} {'NLP/re-solve':>13}")
+    print("LQ-OCP (scheme iii) against one nonlinear solve (cold start), reactor, x0 = [0.3, 0.6]")
+    print(f"{'N':>4} {'solver':>9} {'setup [ms]':>11} {'re-solve [ms]':>14} {'Ipopt [ms]':>11} "
+          f"{'Ipopt/QP':>9} {'SQP [ms]':>9} {'SQP/QP':>7}")
     for N in (10, 20, 50, 100):
-        nl = lq.OCPSolver(prob, N, "iii", ss)
+        nl = lq.OCPSolver(prob, N, "iii", ss, method="ipopt")
         t_nl = _median_time(lambda: nl.solve(x0), repeats)
+        sq = lq.OCPSolver(prob, N, "iii", ss)
+        t_sq = _median_time(lambda: sq.solve(x0), repeats)
         for solver in ("osqp", "clarabel"):
             t_setup = _median_time(lambda: LQOCPSolver(lqa, N, "iii", solver, storage=storage), max(3, repeats // 3))
             s = LQOCPSolver(lqa, N, "iii", solver, storage=storage)
             xs = [x0 + 0.01 * np.array([np.cos(i), np.sin(i)]) for i in range(repeats)]
             it = iter(xs * 2)
             t_solve = _median_time(lambda: s.solve(next(it)), repeats)
-            print(f"{N:>4} {solver:>9} {1e3 * t_setup:>11.2f} {1e3 * t_solve:>14.3f} {1e3 * t_nl:>15.2f} {t_nl / t_solve:>13.1f}")
+            print(f"{N:>4} {solver:>9} {1e3 * t_setup:>11.2f} {1e3 * t_solve:>14.3f} {1e3 * t_nl:>11.2f} "
+                  f"{t_nl / t_solve:>9.1f} {1e3 * t_sq:>9.2f} {t_sq / t_solve:>7.1f}")
 
 
 def bench_closed_loop(repeats: int) -> None:

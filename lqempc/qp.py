@@ -152,6 +152,7 @@ class LQOCPSolver:
         self._b_in = np.asarray(ib, float)
         self._n_eq, self._n_in = n_eq, count
         self._imap = (np.array([k for k, _ in imap], int), np.array([j for _, j in imap], int))
+        self._cost_data = (lqa.W, lqa.w, PN, pN)  # for the unrotated objective, built once
         self._H = sp.triu(H.tocsc()).tocsc()
         self._Hfull = H.tocsr()
         self._c = c
@@ -226,8 +227,7 @@ class LQOCPSolver:
         mu[self._imap] = np.maximum(mult[self._n_eq:], 0.0)
         nu_t = mult[nx + N * nx:self._n_eq].copy() if self.scheme is Scheme.TERMINAL_EQUALITY else None
         # objective of the original (unrotated) LQ-OCP in deviation coordinates
-        W, w = lqa.W, lqa.w
-        PN, pN = lqa.terminal_cost(self.scheme)
+        W, w, PN, pN = self._cost_data
         dZ = np.hstack([dX[:-1], dU])
         cost = float(0.5 * np.einsum("ki,ij,kj->", dZ, W, dZ) + (dZ @ w).sum()
                      + 0.5 * dX[-1] @ PN @ dX[-1] + pN @ dX[-1])
