@@ -1,6 +1,6 @@
 """Benchmarks of lqempc (a script, not a test).
 
-    python analysis/bench.py [--section lq|closed-loop|sweep|all] [--repeats K]
+    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|all] [--repeats K]
 
 Every ratio is measured side by side in one run; medians over ``--repeats``.
 """
@@ -48,6 +48,28 @@ def bench_lq(repeats: int) -> None:
             t_solve = _median_time(lambda: s.solve(next(it)), repeats)
             print(f"{N:>4} {solver:>9} {1e3 * t_setup:>11.2f} {1e3 * t_solve:>14.3f} {1e3 * t_nl:>11.2f} "
                   f"{t_nl / t_solve:>9.1f} {1e3 * t_sq:>9.2f} {t_sq / t_solve:>7.1f}")
+
+
+def bench_ocp(repeats: int) -> None:
+    """SOP values, Euler–Lagrange residuals and nonlinear OCP solve times (median)."""
+    from lqempc.structure import euler_lagrange_residuals, max_residual
+
+    prob = lq.models.cstr()
+    ss = lq.solve_steady_state(prob)
+    print(f"SOP: x̄ = {ss.x.tolist()}, ū = {ss.u.tolist()}, λ̄ = {ss.lam.tolist()}, cost {ss.cost:.12g}")
+    print(f"     |x̄ - [0.5, 0.5]| = {np.abs(ss.x - 0.5).max():.1e}, |λ̄ - [-100, -200]| = "
+          f"{np.abs(ss.lam - [-100, -200]).max():.1e}; {ss.message}")
+    print(f"\n{'N':>4} {'scheme':>6} {'method':>6} {'x0':>12} {'KKT residual':>13} {'rel.':>9} {'median [ms]':>12}")
+    for N in (10, 50):
+        for scheme, x0 in (("i", [0.3, 0.7]), ("ii", [0.2, 0.8]), ("iii", [0.2, 0.8])):
+            for method in ("ipopt", "sqp"):
+                solver = lq.OCPSolver(prob, N, scheme, ss, method=method)
+                sol = solver.solve(x0)
+                res = euler_lagrange_residuals(prob, sol, scheme, x0, x_bar=ss.x, lam_bar=ss.lam)
+                r = max_residual(res)
+                rel = r / (1 + max(np.abs(sol.lam).max(), np.abs(sol.mu).max()))
+                t = _median_time(lambda: solver.solve(x0), repeats)
+                print(f"{N:>4} {scheme:>6} {method:>6} {str(x0):>12} {r:>13.2e} {rel:>9.1e} {1e3 * t:>12.2f}")
 
 
 def bench_closed_loop(repeats: int) -> None:
@@ -108,9 +130,11 @@ def bench_sweep(repeats: int) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--section", default="all", choices=["lq", "closed-loop", "sweep", "all"])
+    ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "all"])
     ap.add_argument("--repeats", type=int, default=15)
     args = ap.parse_args()
+    if args.section in ("ocp", "all"):
+        bench_ocp(args.repeats)
     if args.section in ("lq", "all"):
         bench_lq(args.repeats)
     if args.section in ("closed-loop", "all"):
