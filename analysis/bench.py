@@ -74,7 +74,6 @@ def bench_ocp(repeats: int) -> None:
 
 def bench_closed_loop(repeats: int) -> None:
     """Closed-loop step time: default method (rotated SQP) against plain Ipopt with default options."""
-    import casadi as ca
 
     prob = lq.models.cstr()
     ss = lq.solve_steady_state(prob)

@@ -9,8 +9,9 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
-from .dissipativity import quadratic_storage
-from .lq import LQApproximation, linearize
+from .dissipativity import QuadraticStorage, quadratic_storage
+from .jsonable import jsonable
+from .lq import linearize
 from .problem import EconomicOCP, Scheme, check_horizon
 from .qp import lq_feedback
 from .steady_state import SteadyState, solve_steady_state
@@ -20,24 +21,6 @@ __all__ = ["Check", "AssumptionReport", "check_assumptions", "ACTIVE_TOL"]
 
 #: a row of g counts as active when g(z̄) >= -ACTIVE_TOL·max(1, |bound|)
 ACTIVE_TOL = 1e-6
-
-
-def _jsonable(v):
-    if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
-    if isinstance(v, (complex, np.complexfloating)):
-        return float(v.real) if abs(v.imag) < 1e-14 else {"re": float(v.real), "im": float(v.imag)}
-    if isinstance(v, (np.floating, float)):
-        return None if not np.isfinite(v) else float(v)
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.bool_,)):
-        return bool(v)
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    return v
 
 
 @dataclass(frozen=True)
@@ -52,7 +35,7 @@ class Check:
 
     def to_dict(self) -> dict:
         return {"holds": self.holds, "detail": self.detail, "assumption": self.assumption,
-                "data": _jsonable(self.data)}
+                "data": jsonable(self.data)}
 
 
 class AssumptionReport(dict):
@@ -174,8 +157,7 @@ def check_adjoint_observable(lqa) -> Check:
                  {"unobservable_basis": V.T}, "(2(ii))")
 
 
-def check_local_dissipativity(lqa) -> Check:
-    st = quadratic_storage(lqa, psd=False)
+def check_local_dissipativity(lqa, st: QuadraticStorage) -> Check:
     if not st.success:
         return Check("local_strict_dissipativity", None,
                      f"the storage SDP did not solve (status {st.status}); inconclusive.",
@@ -191,12 +173,12 @@ def check_local_dissipativity(lqa) -> Check:
                  st.to_dict(), "1 (local)")
 
 
-def check_sampled_dissipativity(prob, ss, lqa, n_samples: int = 2048, seed: int = 0) -> Check:
+def check_sampled_dissipativity(prob, ss, lqa, st: QuadraticStorage, n_samples: int = 2048,
+                                seed: int = 0) -> Check:
     """Eq. DI_str on a deterministic Sobol sample of the box of Z, with storage
     ``S(x) = -λ̄ᵀx + ½ΔxᵀPΔx`` (``-λ̄ᵀx`` in lqempc's multiplier sign)."""
     from scipy.stats import qmc
 
-    st = quadratic_storage(lqa, psd=False)
     P = st.P if st.P is not None else np.zeros((prob.nx, prob.nx))
     lb = np.concatenate([prob.x_lb, prob.u_lb])
     ub = np.concatenate([prob.x_ub, prob.u_ub])
@@ -314,8 +296,9 @@ def check_assumptions(prob: EconomicOCP, steady_state: Optional[SteadyState] = N
     lqa = linearize(prob, ss)
     checks = [check_multiplier_unique(prob, ss, lqa), check_interior(prob, ss, lqa)]
     checks += list(check_controllable(lqa))
-    checks += [check_adjoint_observable(lqa), check_local_dissipativity(lqa),
-               check_sampled_dissipativity(prob, ss, lqa, n_samples), check_lq_rh(lqa, N)]
+    storage = quadratic_storage(lqa, psd=False)  # one SDP for both dissipativity checks
+    checks += [check_adjoint_observable(lqa), check_local_dissipativity(lqa, storage),
+               check_sampled_dissipativity(prob, ss, lqa, storage, n_samples), check_lq_rh(lqa, N)]
     if compare:
         checks.append(check_second_order(prob, ss, lqa, N))
     return AssumptionReport(checks, prob.name, N)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import json
 import sys
 from typing import Optional, Sequence
@@ -52,7 +53,6 @@ def load_factory(spec: str):
     mod_name, attr = spec.rsplit(":", 1)
     try:
         if mod_name.endswith(".py"):
-            import importlib.util
             from pathlib import Path
 
             path = Path(mod_name)
@@ -114,12 +114,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.command == "steady-state":
         from . import models, solve_steady_state
 
-        factory = getattr(models, args.model.replace("-", "_"), None)
-        if factory is None or args.model.startswith("_") or args.model not in models.__all__:
+        name = args.model.replace("-", "_")
+        if name not in models.__all__:
             print(f"lqempc: unknown model {args.model!r}; built-in: {', '.join(models.__all__)}",
                   file=sys.stderr)
             return 2
-        ss = solve_steady_state(factory())
+        ss = solve_steady_state(getattr(models, name)())
         print(json.dumps(ss.to_dict(), indent=2))
         return 0 if ss.success else 1
     return 0  # pragma: no cover

@@ -7,8 +7,9 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from .dissipativity import quadratic_storage
 from .lq import LQApproximation, linearize
-from .ocp import OCPSolution, OCPSolver
+from .ocp import OCPSolver
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon
 from .qp import LQOCPSolver
 from .steady_state import SteadyState, solve_steady_state
@@ -126,8 +127,9 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
     radii = np.asarray(radii if radii is not None else np.geomspace(r0, r0 / 100, 8), float)
     D = np.asarray(directions if directions is not None else default_directions(prob.nx), float)
     D = D / np.linalg.norm(D, axis=1, keepdims=True)
-    nl = OCPSolver(prob, N, s, ss)
-    lqs = LQOCPSolver(lqa, N, s, solver)
+    storage = quadratic_storage(lqa)  # one SDP serves the rotated NLP and the rotated QP
+    nl = OCPSolver(prob, N, s, ss, storage=storage)
+    lqs = LQOCPSolver(lqa, N, s, solver, storage=storage)
     keys = QUANTITIES + ("mu",)
     errors = {k: np.full(radii.size, np.nan) for k in keys}
     failures, samples = [], []

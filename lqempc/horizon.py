@@ -120,9 +120,7 @@ class MinTimeSolver:
         w = np.asarray(res["x"]).reshape(-1)
         if not st["success"] and st["return_status"] != "Solved_To_Acceptable_Level":
             return float("inf"), st["return_status"]
-        # the distance actually attained by the returned trajectory (not the slack)
-        XN = w[N * prob.nx:(N + 1) * prob.nx]
-        # re-simulate from x0 with the returned inputs: the distance must be real
+        # the distance attained by re-simulating the returned inputs from x0 (not the slack)
         U = w[(N + 1) * prob.nx:(N + 1) * prob.nx + N * prob.nu].reshape(N, prob.nu)
         x = np.asarray(x0, float)
         for k in range(N):
@@ -212,45 +210,22 @@ def min_time_map(prob: EconomicOCP, states, N_max: int = 30, steady_state: Optio
         In the order of ``states``.  The model reaches the workers by pickling
         (see :mod:`lqempc.sweep`); each worker builds its phase-1 NLPs once.
     """
-    import hashlib
-    import os
-    import pickle
-    import sys
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    from tqdm.auto import tqdm
+    from .sweep import model_payload, run_tasks
 
     X = np.atleast_2d(np.asarray(states, float))
     for x in X:
         check_state(prob, x, "initial state")
     ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
-    b = pickle.dumps(prob)
-    key = hashlib.sha256(b).hexdigest()
+    b, key = model_payload(prob)
     items = list(enumerate(X))
     payloads = [{"model": b, "model_key": key, "steady_state": ss, "N_max": int(N_max), "tol": float(tol),
                  "states": items[j:j + chunk]} for j in range(0, len(items), chunk)]
     out: list = [None] * len(X)
-    bar = tqdm(total=len(X), desc="min-time (i)", unit="state", disable=quiet or not sys.stderr.isatty(),
-               leave=False)
-    own = None
-    try:
-        if serial:
-            for p in payloads:
-                for i, r in _min_time_task(p):
-                    out[i] = r
-                bar.update(len(p["states"]))
-        else:
-            ex = executor
-            if ex is None:
-                own = ex = ProcessPoolExecutor(os.cpu_count() or 1)
-            futs = [ex.submit(_min_time_task, p) for p in payloads]
-            for f in as_completed(futs):
-                res = f.result()
-                for i, r in res:
-                    out[i] = r
-                bar.update(len(res))
-    finally:
-        bar.close()
-        if own is not None:
-            own.shutdown()
+
+    def record(res: list) -> None:
+        for i, r in res:
+            out[i] = r
+
+    run_tasks(_min_time_task, payloads, record, executor=executor, serial=serial, desc="min-time (i)",
+              quiet=quiet, weight=lambda p: len(p["states"]))
     return out

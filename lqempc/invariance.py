@@ -7,6 +7,7 @@ from typing import Optional
 
 import numpy as np
 
+from .dissipativity import quadratic_storage
 from .lq import linearize
 from .ocp import OCPSolver
 from .problem import EconomicOCP, Scheme, check_horizon
@@ -106,9 +107,10 @@ def adjoint_invariance(prob: EconomicOCP, N: int, steady_state: Optional[SteadyS
     lqa = linearize(prob, ss)
     V = unobservable_subspace(lqa.A, lqa.B)
     proj = np.eye(prob.nx) - V @ V.T
+    storage = quadratic_storage(lqa)
     out = {}
     for s in Scheme:
-        sol = OCPSolver(prob, N, s, ss).solve(ss.x)
+        sol = OCPSolver(prob, N, s, ss, storage=storage).solve(ss.x)
         u0, lam0 = sol.u[0].copy(), sol.lam[0].copy()
         u0_err = float(np.max(np.abs(u0 - ss.u)))
         lam0_err = float(np.max(np.abs(lam0 - ss.lam)))

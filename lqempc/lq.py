@@ -164,10 +164,8 @@ def lq_model(lqa: LQApproximation) -> EconomicOCP:
         dz = ca.vertcat(x - xb, u - ub)
         return 0.5 * ca.mtimes([dz.T, W, dz]) + ca.mtimes(w.reshape(1, -1), dz)
 
-    cons = None
-    if nh:
-        def cons(x, u):
-            return gh + ca.mtimes(Ch, x - xb) + ca.mtimes(Dh, u - ub)
+    def cons(x, u):
+        return gh + ca.mtimes(Ch, x - xb) + ca.mtimes(Dh, u - ub)
 
     return EconomicOCP(dynamics, stage_cost, nx, nu, x_bounds=(xlb, xub), u_bounds=(ulb, uub),
-                       constraints=cons, name=f"LQ({lqa.name})")
+                       constraints=cons if nh else None, name=f"LQ({lqa.name})")

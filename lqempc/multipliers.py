@@ -12,13 +12,18 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["bound_multipliers", "split_two_sided", "unrotate_adjoints", "rotate_adjoints"]
+__all__ = ["bound_multipliers", "split_two_sided", "merge_two_sided", "unrotate_adjoints", "rotate_adjoints"]
 
 
 def split_two_sided(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Split a two-sided multiplier (``> 0`` upper active, ``< 0`` lower) into ``(μ_ub, μ_lb) >= 0``."""
     y = np.asarray(y, dtype=float)
     return np.maximum(y, 0.0), np.maximum(-y, 0.0)
+
+
+def merge_two_sided(mu_ub: np.ndarray, mu_lb: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`split_two_sided`: ``y = μ_ub - μ_lb``."""
+    return np.asarray(mu_ub, float) - np.asarray(mu_lb, float)
 
 
 def bound_multipliers(lam_x: np.ndarray, lam_u: np.ndarray) -> np.ndarray:

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional
 
 import casadi as ca
 import numpy as np
 
 from .exceptions import ModelError, SolverError
-from .multipliers import rotate_adjoints, split_two_sided, unrotate_adjoints
+from .multipliers import merge_two_sided, rotate_adjoints, split_two_sided, unrotate_adjoints
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
 from .steady_state import SteadyState, solve_steady_state
 
@@ -125,15 +125,15 @@ class _Layout:
 
     def pack_multipliers(self, lam: np.ndarray, mu: np.ndarray, nu_t: Optional[np.ndarray]):
         """Inverse of :meth:`multipliers`: ``(λ, μ, ν)`` to CasADi's ``(lam_g, lam_x)``."""
-        nx, nu, nh, N = self.nx, self.nu, self.nh, self.N
+        nx, nu, N = self.nx, self.nu, self.N
         lam_g = np.zeros(self.ng)
         lam_g[self.i_init] = lam[0]
         lam_g[self.i_dyn] = np.asarray(lam[1:]).reshape(-1)
         lam_g[self.i_h] = mu[:, 2 * nx + 2 * nu:].reshape(-1)
         if nu_t is not None and self.i_term.stop > self.i_term.start:
             lam_g[self.i_term] = nu_t
-        lX = mu[:, :nx] - mu[:, nx:2 * nx]
-        lU = mu[:, 2 * nx:2 * nx + nu] - mu[:, 2 * nx + nu:2 * nx + 2 * nu]
+        lX = merge_two_sided(mu[:, :nx], mu[:, nx:2 * nx])
+        lU = merge_two_sided(mu[:, 2 * nx:2 * nx + nu], mu[:, 2 * nx + nu:2 * nx + 2 * nu])
         lam_w = self.pack(lX, lU[:N], lU[N] if self.aux else None)
         return lam_g, lam_w
 
@@ -282,10 +282,6 @@ class OCPSolver:
         if self._ipopt is None:
             opts = {"ipopt": self._ipopt_opts, "print_time": False, "error_on_fail": False}
             self._ipopt = ca.nlpsol(f"ocp_{self.scheme.value}_{self.N}", "ipopt", self._nlp(None), opts)
-
-    @property
-    def solver_name(self) -> str:
-        return "sqpmethod/qrqp" if self._sqp is not None else "ipopt"
 
     def initial_guess(self, x0: np.ndarray) -> np.ndarray:
         """Default guess: ``x_0 = x̂``, the steady state elsewhere."""

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
-
 import numpy as np
 
 __all__ = ["plot_lq_errors", "plot_lq_trajectories", "plot_adjoints", "plot_min_time",

@@ -13,12 +13,13 @@ import platform
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
+from .jsonable import jsonable
 from .problem import EconomicOCP, Scheme
 
 __all__ = ["StudySettings", "run_study", "reproduce", "PAPER", "versions"]
@@ -120,8 +121,8 @@ def run_study(prob: EconomicOCP, out: "str | Path", settings: Optional[StudySett
     """
     from . import plotting
     from .assumptions import check_assumptions
-    from .closed_loop import simulate_closed_loop
     from .compare import compare_lq_nl
+    from .dissipativity import quadratic_storage
     from .horizon import min_time_map
     from .invariance import adjoint_invariance
     from .lq import linearize
@@ -248,8 +249,9 @@ def run_study(prob: EconomicOCP, out: "str | Path", settings: Optional[StudySett
         fig.savefig(out / "lq_errors.png", dpi=110); plt.close(fig); figs["lq_errors"] = "lq_errors.png"
         x_tr = np.clip(ss.x + 0.15 * (span if finite_box else 1.0) * np.array([1.0] + [-1.0] * (prob.nx - 1)),
                        prob.x_lb, prob.x_ub)
-        nl = OCPSolver(prob, st.N, "iii", ss).solve(x_tr)
-        lqs = LQOCPSolver(lqa, st.N, "iii", "clarabel").solve(x_tr)
+        storage = quadratic_storage(lqa)
+        nl = OCPSolver(prob, st.N, "iii", ss, storage=storage).solve(x_tr)
+        lqs = LQOCPSolver(lqa, st.N, "iii", "clarabel", storage=storage).solve(x_tr)
         fig = plotting.plot_lq_trajectories(nl, lqs, ss.x, ss.u, ss.lam,
                                             title=rf"scheme (iii), N = {st.N}, $\hat x$ = {np.round(x_tr, 3).tolist()}")
         fig.savefig(out / "lq_trajectories.png", dpi=100); plt.close(fig); figs["lq_trajectories"] = "lq_trajectories.png"
@@ -263,25 +265,9 @@ def run_study(prob: EconomicOCP, out: "str | Path", settings: Optional[StudySett
     rep["timing"] = {"total_s": round(time.perf_counter() - t_start, 2), "stages_s": stages.times}
     if paper:
         rep["paper"] = PAPER
-    (out / "report.json").write_text(json.dumps(_clean(rep), indent=2))
+    (out / "report.json").write_text(json.dumps(jsonable(rep), indent=2))
     (out / "report.md").write_text(render_markdown(rep, paper))
     return rep
-
-
-def _clean(v):
-    if isinstance(v, dict):
-        return {str(k): _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        return None if not np.isfinite(v) else float(v)
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, np.ndarray):
-        return _clean(v.tolist())
-    return v
 
 
 def table1_markdown(rep: dict, paper: bool) -> str:

@@ -35,7 +35,7 @@ from .problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
 from .steady_state import SteadyState, solve_steady_state
 
 __all__ = ["HorizonStudy", "stabilizing_horizon", "grid_states", "sobol_states", "StudyStore",
-           "fit_exponential"]
+           "fit_exponential", "run_tasks", "model_payload"]
 
 
 # -- initial states ----------------------------------------------------------------
@@ -83,6 +83,47 @@ def fit_exponential(N: Sequence[float], rho: Sequence[float]) -> dict:
         return {"c": float("nan"), "a": float("nan"), "points": int(ok.sum())}
     slope, icpt = np.polyfit(N[ok], np.log(r[ok]), 1)
     return {"c": float(np.exp(icpt)), "a": float(-slope), "points": int(ok.sum())}
+
+
+# -- running tasks --------------------------------------------------------------------
+def model_payload(prob: EconomicOCP) -> tuple[bytes, str]:
+    """The pickled model and its fingerprint (the key of the workers' caches)."""
+    b = pickle.dumps(prob)
+    return b, hashlib.sha256(b).hexdigest()
+
+
+def run_tasks(fn, payloads: list, on_result, *, executor: Optional[Executor] = None, serial: bool = False,
+              workers: Optional[int] = None, desc: str = "", total: Optional[int] = None, initial: int = 0,
+              quiet: bool = False, weight=lambda p: 1) -> None:
+    """Run ``fn`` on every payload, in this process or on an executor, with a progress bar.
+
+    ``on_result`` is called in this process as each result arrives (in completion
+    order).  Without ``executor`` a process pool with ``workers`` processes is
+    started and shut down.  The bar shows only on a terminal and not when ``quiet``.
+    """
+    from tqdm.auto import tqdm
+
+    total = sum(weight(p) for p in payloads) + initial if total is None else total
+    bar = tqdm(total=total, initial=initial, desc=desc, disable=quiet or not sys.stderr.isatty(),
+               leave=False)
+    own = None
+    try:
+        if serial or not payloads:
+            for p in payloads:
+                on_result(fn(p))
+                bar.update(weight(p))
+        else:
+            ex = executor
+            if ex is None:
+                own = ex = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1)
+            futs = {ex.submit(fn, p): p for p in payloads}
+            for f in as_completed(futs):
+                on_result(f.result())
+                bar.update(weight(futs[f]))
+    finally:
+        bar.close()
+        if own is not None:
+            own.shutdown(wait=True, cancel_futures=True)
 
 
 # -- worker side ----------------------------------------------------------------------
@@ -300,8 +341,7 @@ def stabilizing_horizon(prob: EconomicOCP, scheme, initial_states, N_values: Ite
         from .lq import linearize
 
         storage = quadratic_storage(linearize(prob, ss))
-    prob_bytes = pickle.dumps(prob)
-    model_key = hashlib.sha256(prob_bytes).hexdigest()
+    prob_bytes, model_key = model_payload(prob)
     fp = _fingerprint(prob_bytes, s, Ns, X0, steps, fixed_point_tol, method, ss)
     db = StudyStore(store, fp) if store is not None else None
     results = db.done() if db is not None else {}
@@ -310,37 +350,19 @@ def stabilizing_horizon(prob: EconomicOCP, scheme, initial_states, N_values: Ite
     payloads = [{"model": prob_bytes, "model_key": model_key, "steady_state": ss, "storage": storage,
                  "N": N, "scheme": s.value, "method": method, "x0": X0[i], "idx": i, "steps": int(steps),
                  "fixed_point_tol": fixed_point_tol} for N, i in todo]
-    from tqdm.auto import tqdm
-
-    bar = tqdm(total=len(Ns) * len(X0), initial=resumed, desc=f"scheme ({s.value})", unit="loop",
-               disable=quiet or not sys.stderr.isatty(), leave=False)
     computed = 0
-    own = None
+
+    def record(r: dict) -> None:
+        nonlocal computed
+        results[(r["N"], r["idx"])] = r
+        if db is not None:
+            db.add(r)  # committed at once: an interrupted study loses nothing finished
+        computed += 1
+
     try:
-        if serial or not payloads:
-            for p in payloads:
-                r = _run_sample(p)
-                results[(r["N"], r["idx"])] = r
-                if db is not None:
-                    db.add(r)
-                computed += 1
-                bar.update(1)
-        else:
-            ex = executor
-            if ex is None:
-                own = ex = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1)
-            futs = [ex.submit(_run_sample, p) for p in payloads]
-            for f in as_completed(futs):
-                r = f.result()
-                results[(r["N"], r["idx"])] = r
-                if db is not None:
-                    db.add(r)  # committed at once: an interrupted study loses nothing finished
-                computed += 1
-                bar.update(1)
+        run_tasks(_run_sample, payloads, record, executor=executor, serial=serial, workers=workers,
+                  desc=f"scheme ({s.value})", total=len(Ns) * len(X0), initial=resumed, quiet=quiet)
     finally:
-        bar.close()
-        if own is not None:
-            own.shutdown(wait=True, cancel_futures=True)
         if db is not None:
             db.close()
     return HorizonStudy(scheme=s, N_values=Ns, initial_states=X0, results=results, steps=int(steps),

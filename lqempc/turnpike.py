@@ -7,6 +7,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from .dissipativity import quadratic_storage
+from .lq import linearize
 from .ocp import OCPSolver
 from .problem import EconomicOCP, check_state
 from .steady_state import SteadyState, solve_steady_state
@@ -73,8 +75,9 @@ def estimate_multiplier(prob: EconomicOCP, x0, horizons: Sequence[int] = (10, 20
     xs = np.full((Ns.size, prob.nx), np.nan)
     us = np.full((Ns.size, prob.nu), np.nan)
     ok = np.zeros(Ns.size, bool)
+    storage = quadratic_storage(linearize(prob, ss))  # one SDP for all horizons
     for i, N in enumerate(Ns):
-        sol = OCPSolver(prob, int(N), "ii", ss).solve(x0)
+        sol = OCPSolver(prob, int(N), "ii", ss, storage=storage).solve(x0)
         ok[i] = sol.success
         if sol.success:
             m = int(N) // 2

@@ -89,6 +89,16 @@ def test_cli_analyze_user_model(tmp_path):
     assert r.returncode == 2 and "expected MODULE:FACTORY" in r.stderr
 
 
+def test_load_factory_module_and_file(tmp_path):
+    from lqempc.cli import load_factory
+
+    assert load_factory("lqempc.models:cstr") is lq.models.cstr
+    (tmp_path / "m.py").write_text("def f():\n    return 1\n")
+    assert load_factory(f"{tmp_path / 'm.py'}:f")() == 1
+    with pytest.raises(ValueError, match="cannot import module 'no_such_module_xyz': ModuleNotFoundError"):
+        load_factory("no_such_module_xyz:f")
+
+
 @pytest.mark.parametrize("script", ["fig1_left.py", "fig1_right.py", "adjoints.py", "lq_errors.py",
                                     "assumptions.py"])
 def test_analysis_scripts_smoke(script, tmp_path):
