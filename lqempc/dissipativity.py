@@ -9,6 +9,12 @@ A symmetric ``P`` rotates the LQ stage cost by the storage ``½ΔxᵀPΔx``:
 ``W̃(P) ≻ 0`` is the quadratic (local) form of the strict dissipation
 inequality eq. (DI_str) with storage ``λ̄ᵀx + ½ΔxᵀPΔx`` (Zanon, Gros & Diehl
 2016); with ``P ⪰ 0`` as well, the rotated LQ-OCP is a convex QP.
+
+Local strict dissipativity needs only a symmetric ``P`` (every quadratic is
+bounded on a bounded ``X``).  When constraints are active at the optimal
+steady state with strict complementarity, the dissipation inequality needs
+to hold only on the critical cone ``{Δz : C_act Δx + D_act Δu = 0}``: the
+LMI is then restricted to that subspace.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ import numpy as np
 
 from .lq import LQApproximation
 
-__all__ = ["QuadraticStorage", "rotation_hessian", "quadratic_storage"]
+__all__ = ["QuadraticStorage", "rotation_hessian", "quadratic_storage", "storage_for", "critical_cone_basis"]
 
 
 @dataclass(frozen=True)
@@ -38,6 +44,12 @@ class QuadraticStorage:
     success : bool
         The SDP solver reported an optimal solution.
     status, solver : str
+    active_rows : tuple of int
+        Rows of ``g`` whose critical cone the LMI was restricted to (empty:
+        all of ``R^{nx+nu}``); ``margin`` is then the smallest eigenvalue of
+        ``W̃(P)`` on that cone.
+    psd : bool
+        ``P ⪰ 0`` was required.
     """
 
     P: "np.ndarray | None"
@@ -46,6 +58,8 @@ class QuadraticStorage:
     success: bool
     status: str
     solver: str = "CLARABEL"
+    active_rows: tuple = ()
+    psd: bool = True
 
     @property
     def strictly_dissipative(self) -> bool:
@@ -59,7 +73,8 @@ class QuadraticStorage:
     def to_dict(self) -> dict:
         return {"P": None if self.P is None else self.P.tolist(), "margin": self.margin,
                 "terminal_margin": self.terminal_margin, "success": self.success,
-                "status": self.status, "solver": self.solver}
+                "status": self.status, "solver": self.solver, "active_rows": list(self.active_rows),
+                "psd": self.psd}
 
 
 def rotation_hessian(lqa: LQApproximation, P: np.ndarray) -> np.ndarray:
@@ -70,19 +85,35 @@ def rotation_hessian(lqa: LQApproximation, P: np.ndarray) -> np.ndarray:
     return 0.5 * (W + W.T)
 
 
-def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float = 1e4) -> QuadraticStorage:
+def critical_cone_basis(lqa: LQApproximation, active) -> np.ndarray:
+    """Orthonormal basis (columns) of ``{Δz : [C D]_act Δz = 0}`` (all of ``R^{nz}`` if none)."""
+    from scipy.linalg import null_space
+
+    nz = lqa.nx + lqa.nu
+    rows = np.asarray(list(active), int)
+    if rows.size == 0:
+        return np.eye(nz)
+    return null_space(np.hstack([lqa.C, lqa.D])[rows], rcond=1e-10)
+
+
+def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float = 1e4,
+                      active=None) -> QuadraticStorage:
     """Find ``P`` maximising the margin ``t`` with ``W̃(P) ⪰ t I`` (and ``P ⪰ 0``).
 
     Parameters
     ----------
     lqa : LQApproximation
     psd : bool
-        Require ``P ⪰ 0``, which the rotated QP needs (its terminal Hessian is
-        ``P``).  Local strict dissipativity itself needs only a symmetric
-        ``P``: use ``psd=False`` to test it.
+        Require ``P ⪰ 0``, which the rotated QP of schemes (ii)/(iii) needs
+        (its terminal Hessian is ``P``).  Local strict dissipativity itself,
+        and the rotation of scheme (i), need only a symmetric ``P``.
     p_bound : float
-        Bound on the entries' size, ``-p_bound·I ⪯ P ⪯ p_bound·I`` keeps the SDP
-        bounded; the margin is scale-free only up to it.
+        ``-p_bound·I ⪯ P ⪯ p_bound·I`` keeps the SDP bounded; the margin is
+        scale-free only up to it.
+    active : sequence of int, optional
+        Rows of ``g`` active at the optimum (with strict complementarity):
+        the LMI is imposed on their critical cone only, ``ZᵀW̃(P)Z ⪰ tI``
+        with ``Z`` from :func:`critical_cone_basis`.
 
     Returns
     -------
@@ -92,31 +123,43 @@ def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float 
     -----
     Solved with cvxpy and Clarabel.  The margin is normalised by ``t <= 1``
     so that a strictly feasible ``P`` is not pushed to huge norms; the
-    reported margin is the smallest eigenvalue of ``W̃(P)`` recomputed in
-    numpy at the returned ``P``.
+    reported margin is the smallest eigenvalue of ``ZᵀW̃(P)Z`` recomputed in
+    numpy at the returned ``P``.  With ``P ⪰ 0`` the lower bound on ``P`` is
+    redundant and left out.
     """
     import cvxpy as cp
 
     nx = lqa.nx
+    rows = tuple(int(i) for i in (active if active is not None else ()))
+    Z = critical_cone_basis(lqa, rows)
     P = cp.Variable((nx, nx), symmetric=True)
     t = cp.Variable()
     A, B = lqa.A, lqa.B
     M = cp.bmat([[P - A.T @ P @ A, -A.T @ P @ B], [-B.T @ P @ A, -B.T @ P @ B]])
-    Wt = lqa.W + M
+    Wt = Z.T @ (lqa.W + M) @ Z
     Wt = 0.5 * (Wt + Wt.T)
     n = Wt.shape[0]
-    cons = [Wt >> t * np.eye(n), P << p_bound * np.eye(nx), P >> -p_bound * np.eye(nx), t <= 1.0]
-    if psd:
-        cons.append(P >> 0)
+    cons = [Wt >> t * np.eye(n), P << p_bound * np.eye(nx), t <= 1.0]
+    cons.append(P >> 0 if psd else P >> -p_bound * np.eye(nx))
     prob = cp.Problem(cp.Maximize(t), cons)
+    fail = dict(active_rows=rows, psd=psd)
     try:
         prob.solve(solver=cp.CLARABEL)
     except cp.error.SolverError as exc:
-        return QuadraticStorage(None, float("nan"), float("nan"), False, f"solver error: {exc}")
+        return QuadraticStorage(None, float("nan"), float("nan"), False, f"solver error: {exc}", **fail)
     status = str(prob.status)
     if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or P.value is None:
-        return QuadraticStorage(None, float("nan"), float("nan"), False, status)
+        return QuadraticStorage(None, float("nan"), float("nan"), False, status, **fail)
     Pv = 0.5 * (P.value + P.value.T)
-    margin = float(np.linalg.eigvalsh(rotation_hessian(lqa, Pv)).min())
+    Wv = Z.T @ rotation_hessian(lqa, Pv) @ Z
+    margin = float(np.linalg.eigvalsh(0.5 * (Wv + Wv.T)).min()) if Wv.size else float("inf")
     tmargin = float(np.linalg.eigvalsh(Pv).min())
-    return QuadraticStorage(Pv, margin, tmargin, status == cp.OPTIMAL, status)
+    return QuadraticStorage(Pv, margin, tmargin, status == cp.OPTIMAL, status, **fail)
+
+
+def storage_for(lqa: LQApproximation, *, psd: bool = True, active=None) -> QuadraticStorage:
+    """:func:`quadratic_storage`, computed once per ``(lqa, psd, active)`` and kept on ``lqa``."""
+    key = ("storage", bool(psd), tuple(int(i) for i in (active if active is not None else ())))
+    if key not in lqa._cache:
+        lqa._cache[key] = quadratic_storage(lqa, psd=psd, active=key[2])
+    return lqa._cache[key]

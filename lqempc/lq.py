@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -37,6 +37,9 @@ class LQApproximation:
         Name of the model it came from.
     h_rows : int
         Number of rows of ``g`` that come from the user's ``h`` (the last ones).
+
+    Storages computed for this data (:func:`lqempc.dissipativity.storage_for`)
+    are kept on the object, so every analysis of the same data reuses them.
     """
 
     A: np.ndarray
@@ -55,6 +58,7 @@ class LQApproximation:
     mu_bar: np.ndarray
     name: str = "model"
     h_rows: int = 0
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def nx(self) -> int:
@@ -73,6 +77,24 @@ class LQApproximation:
     def w(self) -> np.ndarray:
         """``[q; r]``."""
         return np.concatenate([self.q, self.r])
+
+    def active_rows(self, tol: float = 1e-6) -> np.ndarray:
+        """Rows of ``g`` active at the expansion point: ``ḡ_j >= -tol·max(1, |z̄_j|)``.
+
+        For a bound row ``z̄_j`` is the bounded variable's value (so the test
+        is relative to the bound's size); for rows of ``h`` the scale is 1.
+        """
+        nx, nu = self.nx, self.nu
+        zvals = np.concatenate([self.x_bar, self.x_bar, self.u_bar, self.u_bar, np.zeros(self.h_rows)])
+        scale = np.maximum(1.0, np.abs(zvals))
+        return np.nonzero(np.isfinite(self.g_bar) & (self.g_bar >= -tol * scale))[0]
+
+    def strictly_complementary(self, rows=None, tol: float = 1e-8) -> bool:
+        """``μ̄_j > tol·max(1, ‖λ̄‖∞, ‖w‖∞)`` on every active row (or on ``rows``)."""
+        rows = self.active_rows() if rows is None else np.asarray(rows, int)
+        scale = max(1.0, float(np.max(np.abs(self.lam_bar), initial=0.0)),
+                    float(np.max(np.abs(self.w), initial=0.0)))
+        return bool(np.all(self.mu_bar[rows] > tol * scale))
 
     def terminal_cost(self, scheme: "Scheme | str") -> tuple[np.ndarray, np.ndarray]:
         """``(P_N, p_N) = (V_f,xx, V_f,x)`` of a scheme: zero, or ``(0, λ̄)`` for (iii)."""

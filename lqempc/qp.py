@@ -28,7 +28,9 @@ from typing import Optional
 import numpy as np
 import scipy.sparse as sp
 
-from .dissipativity import QuadraticStorage, quadratic_storage, rotation_hessian
+from .convexify import convexify
+from .convexity import equality_qp_data, stage_permutation
+from .dissipativity import QuadraticStorage, rotation_hessian
 from .exceptions import ModelError, SolverError
 from .lq import LQApproximation
 from .multipliers import unrotate_adjoints
@@ -46,7 +48,7 @@ CLARABEL_SETTINGS = dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, t
 
 
 class LQOCPSolver:
-    """The rotated convex QP of one (LQ data, N, scheme, solver), set up once.
+    """An equivalent convex QP of one (LQ data, N, scheme, solver), set up once.
 
     Parameters
     ----------
@@ -55,13 +57,22 @@ class LQOCPSolver:
     scheme : Scheme or str
     solver : {"osqp", "clarabel"}
     storage : QuadraticStorage, optional
-        Computed by :func:`quadratic_storage` when omitted.
+        Storage for the rotation; by default the one kept on ``lqa``
+        (:func:`lqempc.dissipativity.storage_for`).
+
+    Attributes
+    ----------
+    convexification : Convexification
+        How the QP was made convex (:mod:`lqempc.convexify`) and the exact
+        convexity verdict of the LQ-OCP.
 
     Raises
     ------
     SolverError
-        When no storage makes the rotated problem convex (local strict
-        dissipativity fails): lqempc never hands a solver a non-convex QP.
+        When the LQ-OCP is not convex on its feasible set (and no
+        critical-cone reformulation applies): the message gives the scheme,
+        ``N`` and the smallest reduced-Hessian eigenvalue.  lqempc never hands
+        a solver a non-convex QP.
     """
 
     def __init__(self, lqa: LQApproximation, N: int, scheme, solver: str = "osqp", *,
@@ -71,90 +82,64 @@ class LQOCPSolver:
         if solver not in SOLVERS:
             raise ModelError(f"unknown solver {solver!r}: expected one of {SOLVERS}")
         self.lqa, self.N, self.scheme, self.solver = lqa, check_horizon(N), as_scheme(scheme), solver
-        st = storage if storage is not None else quadratic_storage(lqa)
-        if not st.convexifies:
-            raise SolverError(
-                f"no quadratic storage makes the LQ-OCP of {lqa.name} convex (SDP status "
-                f"{st.status}, margin {st.margin:.3g}, terminal margin {st.terminal_margin:.3g}): "
-                "local strict dissipativity fails, so OSQP/Clarabel cannot be given an "
-                "equivalent convex QP", st.status)
-        self.storage = st
+        self.convexification = cv = convexify(lqa, self.N, self.scheme, storage)
+        self.storage = cv.storage
         self._build(settings or {})
 
     # -- assembly ------------------------------------------------------
+    def _hessian(self) -> "sp.csr_matrix":
+        """QP Hessian in the layout ``[X; U; (u_N)]`` for the chosen convexification."""
+        lqa, N, cv = self.lqa, self.N, self.convexification
+        nx, nu, nX, nU, nv, aux = self._dims
+        te = self.scheme is Scheme.TERMINAL_EQUALITY
+        PN, _ = lqa.terminal_cost(self.scheme)
+        Ws = rotation_hessian(lqa, cv.P)
+        W0 = Ws.copy()
+        HN = PN + (0 * cv.P if te else cv.P)  # x_N = x̄ is fixed in (i): the constant term is dropped
+        if cv.kind == "critical-cone":
+            act = np.asarray(cv.active_rows, int)
+            Ch = np.hstack([lqa.C, lqa.D])[act]
+            Ch0 = Ch[act >= 2 * nx]
+            Ws = Ws + cv.f * Ch.T @ Ch
+            W0 = W0 + cv.f * Ch0.T @ Ch0
+            W0[:nx, :nx] += cv.rho0 * np.eye(nx)
+        blocks = [W0] + [Ws] * (N - 1) + [HN] + ([np.zeros((nu, nu))] if aux else [])
+        Hs = sp.block_diag(blocks, format="csr")
+        perm = np.concatenate([stage_permutation(nx, nu, N), np.arange(nX + nU, nv)])
+        Pm = sp.csr_matrix((np.ones(nv), (perm, np.arange(nv))), shape=(nv, nv))
+        H = Pm @ Hs @ Pm.T
+        if cv.rho:
+            _, E = equality_qp_data(lqa, N, self.scheme)
+            E = sp.hstack([E, sp.csr_matrix((E.shape[0], nv - E.shape[1]))])
+            H = H + cv.rho * (E.T @ E)
+        return H.tocsr()
+
     def _build(self, settings: dict) -> None:
         lqa, N, s = self.lqa, self.N, self.scheme
         nx, nu = lqa.nx, lqa.nu
-        nh = lqa.h_rows
-        aux = nh > 0
-        P = self.storage.P
-        Wt = rotation_hessian(lqa, P)
+        aux = lqa.h_rows > 0
         PN, pN = lqa.terminal_cost(s)
-        te = s is Scheme.TERMINAL_EQUALITY
         nX, nU = (N + 1) * nx, N * nu
         nv = nX + nU + (nu if aux else 0)
         self._dims = (nx, nu, nX, nU, nv, aux)
-        ix = lambda k: np.arange(k * nx, (k + 1) * nx)
-        iu = lambda k: np.arange(nX + k * nu, nX + (k + 1) * nu)
-        # cost: Σ ½ Δz W̃ Δz + wᵀΔz + ½ Δx_N (P_N + P) Δx_N + p_Nᵀ Δx_N
-        H = sp.lil_matrix((nv, nv))
+        H = self._hessian()
         c = np.zeros(nv)
-        for k in range(N):
-            idx = np.concatenate([ix(k), iu(k)])
-            H[np.ix_(idx, idx)] = Wt
-            c[idx] = lqa.w
-        HN = PN + (0 * P if te else P)  # x_N = x̄ is fixed in (i): the constant term is dropped
-        H[np.ix_(ix(N), ix(N))] = HN
-        c[ix(N)] += pN
+        c[:N * nx] = np.tile(lqa.q, N)
+        c[nX:nX + nU] = np.tile(lqa.r, N)
+        c[N * nx:nX] += pN
+        # kinds 2 and 3 add ½ρ‖Δx_0 - Δx̂‖²: the linear term gets -ρΔx̂ on x_0 at each solve
+        self._x0_weight = self.convexification.rho + self.convexification.rho0
         # equality rows: initial (x_0 = Δx̂), dynamics, terminal (i)
-        rows, rhs = [], []
-        E0 = sp.lil_matrix((nx, nv)); E0[:, ix(0)] = np.eye(nx)
-        rows.append(E0.tocsr()); rhs.append(np.zeros(nx))
-        Ed = sp.lil_matrix((N * nx, nv))
-        for k in range(N):
-            r = np.arange(k * nx, (k + 1) * nx)
-            Ed[np.ix_(r, ix(k))] = lqa.A
-            Ed[np.ix_(r, iu(k))] = lqa.B
-            Ed[np.ix_(r, ix(k + 1))] = -np.eye(nx)
-        rows.append(Ed.tocsr()); rhs.append(np.zeros(N * nx))
-        if te:
-            Et = sp.lil_matrix((nx, nv)); Et[:, ix(N)] = np.eye(nx)
-            rows.append(Et.tocsr()); rhs.append(np.zeros(nx))
-        n_eq = sum(r.shape[0] for r in rows)
-        # inequality rows: C Δx + D Δu <= -ḡ at k = 0..N (finite rows only)
-        ng = lqa.C.shape[0]
-        irow, icols, ivals, ib, imap = [], [], [], [], []
-        count = 0
-        for k in range(N + 1):
-            for j in range(ng):
-                is_x_bound = j < 2 * nx
-                is_u_bound = 2 * nx <= j < 2 * nx + 2 * nu
-                if k == 0 and is_x_bound:
-                    continue  # x_0 fixed
-                if k == N and is_u_bound and not aux:
-                    continue  # no u_N without h
-                if not np.isfinite(lqa.g_bar[j]):
-                    continue
-                cols = list(ix(k))
-                vals = list(lqa.C[j])
-                ucols = iu(k) if k < N else (np.arange(nX + nU, nv) if aux else [])
-                if len(ucols):
-                    cols += list(ucols); vals += list(lqa.D[j])
-                elif np.any(lqa.D[j] != 0):
-                    continue  # an h row at k = N without u_N cannot happen (aux is on)
-                for cc, vv in zip(cols, vals):
-                    if vv != 0:
-                        irow.append(count); icols.append(cc); ivals.append(vv)
-                ib.append(-lqa.g_bar[j]); imap.append((k, j)); count += 1
-        Ai = sp.csr_matrix((ivals, (irow, icols)), shape=(count, nv))
-        self._A = sp.vstack(rows + [Ai]).tocsc()
-        self._b_eq = np.concatenate(rhs)
-        self._b_in = np.asarray(ib, float)
+        _, Eq = equality_qp_data(lqa, N, s)
+        Eq = sp.hstack([Eq, sp.csr_matrix((Eq.shape[0], nv - Eq.shape[1]))]).tocsr()
+        n_eq = Eq.shape[0]
+        self._b_eq = np.zeros(n_eq)
+        Ai, self._b_in, self._imap = self._inequalities()
+        count = Ai.shape[0]
+        self._A = sp.vstack([Eq, Ai]).tocsc()
         self._n_eq, self._n_in = n_eq, count
-        self._imap = (np.array([k for k, _ in imap], int), np.array([j for _, j in imap], int))
         self._cost_data = (lqa.W, lqa.w, PN, pN)  # for the unrotated objective, built once
         self._H = sp.triu(H.tocsc()).tocsc()
-        self._Hfull = H.tocsr()
         self._c = c
         if self.solver == "osqp":
             import osqp
@@ -178,6 +163,38 @@ class LQOCPSolver:
             self._bcl = np.concatenate([self._b_eq, self._b_in])
             self._clarabel = clarabel.DefaultSolver(self._H, c, self._A, self._bcl, cones, st)
 
+    def _inequalities(self):
+        """Rows ``C Δx_k + D Δu_k <= -ḡ`` at ``k = 0..N`` (finite rows only), vectorised.
+
+        ``x_0`` is fixed (no state-bound rows at ``k = 0``); at ``k = N`` the
+        input rows refer to the auxiliary ``u_N`` and exist only with ``h``.
+        """
+        lqa, N = self.lqa, self.N
+        nx, nu, nX, nU, nv, aux = self._dims
+        ng = lqa.C.shape[0]
+        j = np.arange(ng)
+        finite = np.isfinite(lqa.g_bar)
+        is_x, is_u = j < 2 * nx, (j >= 2 * nx) & (j < 2 * nx + 2 * nu)
+        ks, js = [], []
+        for k in range(N + 1):
+            keep = finite.copy()
+            if k == 0:
+                keep &= ~is_x
+            if k == N and not aux:
+                keep &= ~is_u & ~np.any(lqa.D != 0, axis=1)
+            ks.append(np.full(int(keep.sum()), k)); js.append(j[keep])
+        K, J = np.concatenate(ks), np.concatenate(js)
+        m = K.size
+        xcol = K[:, None] * nx + np.arange(nx)
+        ubase = np.where(K < N, nX + K * nu, nX + nU)
+        ucol = ubase[:, None] + np.arange(nu)
+        rows = np.repeat(np.arange(m)[:, None], nx + nu, axis=1)
+        cols = np.hstack([xcol, ucol])
+        vals = np.hstack([lqa.C[J], lqa.D[J]])
+        nz = vals != 0
+        Ai = sp.csr_matrix((vals[nz], (rows[nz], cols[nz])), shape=(m, nv))
+        return Ai, -lqa.g_bar[J].astype(float), (K, J)
+
     # -- solve ---------------------------------------------------------
     def solve(self, x0, *, raise_on_failure: bool = False) -> OCPSolution:
         """Solve from ``x̂ = x0`` (absolute coordinates); only vectors are updated."""
@@ -187,11 +204,16 @@ class LQOCPSolver:
         if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
             raise ModelError(f"x0 must be a finite vector of length {nx}, got {x0!r}")
         dx0 = x0 - lqa.x_bar
+        upd = {}
+        if self._x0_weight:
+            q = self._c.copy()
+            q[:nx] -= self._x0_weight * dx0
+            upd["q"] = q
         t0 = time.perf_counter()
         if self.solver == "osqp":
             self._l[:nx] = dx0
             self._u[:nx] = dx0
-            self._osqp.update(l=self._l, u=self._u)
+            self._osqp.update(l=self._l, u=self._u, **upd)
             res = self._osqp.solve(raise_error=False)  # a failed solve is a status, checked below
             status = str(res.info.status)
             ok = status == "solved"
@@ -199,7 +221,7 @@ class LQOCPSolver:
             it = int(res.info.iter)
         else:
             self._bcl[:nx] = dx0
-            self._clarabel.update(b=self._bcl)
+            self._clarabel.update(b=self._bcl, **upd)
             res = self._clarabel.solve()
             status = str(res.status)
             ok = status == "Solved"
@@ -210,12 +232,30 @@ class LQOCPSolver:
         mult = np.asarray(mult, float) if mult is not None else np.full(self._A.shape[0], np.nan)
         ok = ok and bool(np.all(np.isfinite(y)))
         msg = f"{self.solver}: {status} after {it} iterations" if ok else f"{self.solver} failed: {status}"
+        if ok and not self.convexification.exact_always:
+            viol = self._cone_violation(y)
+            if viol > 1e-6 * max(1.0, float(np.abs(y).max())):
+                ok, status = False, "inexact"
+                msg = (f"{self.solver} solved the critical-cone convexification, but the rows "
+                       f"{list(self.convexification.active_rows)} left their bounds (by {viol:.3g}): "
+                       "the result is not the LQ-OCP's solution")
         if not ok and raise_on_failure:
             raise SolverError(f"LQ-OCP (N={self.N}, scheme {self.scheme.value}) of {lqa.name}: {msg}", status)
         return self._solution(y, mult, ok, status, msg, dt, it)
 
+    def _cone_violation(self, y: np.ndarray) -> float:
+        """Largest ``|Ĉ Δz_k|`` over the stages where the critical-cone term acts."""
+        lqa, N = self.lqa, self.N
+        nx, nu, nX, nU, nv, aux = self._dims
+        act = np.asarray(self.convexification.active_rows, int)
+        Ch = np.hstack([lqa.C, lqa.D])[act]
+        dZ = np.hstack([y[:N * nx].reshape(N, nx), y[nX:nX + nU].reshape(N, nu)])
+        R = dZ @ Ch.T
+        R[0, act < 2 * nx] = 0.0  # no state-bound rows at k = 0
+        return float(np.abs(R).max()) if R.size else 0.0
+
     def _solution(self, y, mult, ok, status, msg, dt, it) -> OCPSolution:
-        lqa, N, P = self.lqa, self.N, self.storage.P
+        lqa, N, P = self.lqa, self.N, self.convexification.P
         nx, nu, nX, nU, nv, aux = self._dims
         dX = y[:nX].reshape(N + 1, nx)
         dU = y[nX:nX + nU].reshape(N, nu)
@@ -285,79 +325,46 @@ def lq_feedback(lqa: LQApproximation, N: int, scheme) -> dict:
     """Receding-horizon feedback of the LQ-OCP without inequality constraints.
 
     Returns ``u_0 = ū + K Δx̂ + k``, the closed loop ``Δx⁺ = (A + BK)Δx + Bk`` and
-    its fixed point.  Written by hand (condensing plus one KKT solve) because
-    the map from ``Δx̂`` to ``u_0`` is linear and linear algebra gives it exactly,
-    with the reduced Hessian that decides whether the condensed problem is
-    convex.
+    its fixed point, from one backward Riccati recursion
+    (:func:`lqempc.riccati.riccati_recursion`, ``O(N(n_x+n_u)³)``).
 
     Returns
     -------
     dict
         ``K``, ``k``, ``spectral_radius``, ``fixed_point`` (``Δx̃``, or None
-        when ``I - A - BK`` is singular), ``reduced_hessian_min_eig``,
-        ``feasible`` (scheme (i): ``x_N = x̄`` reachable from every ``x̂``),
-        ``stabilizing``.
+        when ``I - A - BK`` is singular), ``reduced_hessian_min_eig`` (the
+        smallest Riccati pivot, of the same sign), ``convex`` (reduced
+        Hessian positive definite), ``feasible`` (scheme (i): ``x_N = x̄``
+        reachable from every ``x̂``), ``stabilizing`` and ``reason``.
 
     Notes
     -----
-    With ``X = Φ Δx̂ + Γ U`` the cost is ``½UᵀHU + (FΔx̂ + h)ᵀU`` + const; (i)
-    adds ``Φ_N Δx̂ + Γ_N U = 0``.  The condensed problem has a unique minimiser
-    when ``H`` is positive definite on the null space of the terminal
-    constraint (all of ``R^{N nu}`` in (ii), (iii)).
+    The map from ``Δx̂`` to ``u_0`` is affine, and the recursion gives it
+    exactly; it is the LQ-OCP's minimiser only when the reduced Hessian is
+    positive definite, which the same recursion decides.
     """
+    from .riccati import riccati_recursion
+
     N = check_horizon(N)
-    s = as_scheme(scheme)
-    A, B, W, w = lqa.A, lqa.B, lqa.W, lqa.w
-    nx, nu = lqa.nx, lqa.nu
-    Phi = np.zeros(((N + 1) * nx, nx))
-    Gam = np.zeros(((N + 1) * nx, N * nu))
-    Ak = np.eye(nx)
-    for k in range(N + 1):
-        Phi[k * nx:(k + 1) * nx] = Ak
-        Ak = A @ Ak
-        for j in range(k):
-            Gam[k * nx:(k + 1) * nx, j * nu:(j + 1) * nu] = np.linalg.matrix_power(A, k - 1 - j) @ B
-    Q, S, R = W[:nx, :nx], W[:nx, nx:], W[nx:, nx:]
-    q, r = w[:nx], w[nx:]
-    Qb = np.kron(np.eye(N + 1), Q); Qb[-nx:, -nx:] = 0.0
-    Sb = np.zeros(((N + 1) * nx, N * nu)); Sb[: N * nx] = np.kron(np.eye(N), S)
-    Rb = np.kron(np.eye(N), R)
-    qb = np.concatenate([np.tile(q, N), lqa.terminal_cost(s)[1]])
-    rb = np.tile(r, N)
-    H = Gam.T @ Qb @ Gam + Gam.T @ Sb + Sb.T @ Gam + Rb
-    H = 0.5 * (H + H.T)
-    F = Gam.T @ Qb @ Phi + Sb.T @ Phi
-    h = Gam.T @ qb + rb
-    feasible = True
-    if s is Scheme.TERMINAL_EQUALITY:
-        GN, PN = Gam[-nx:], Phi[-nx:]
-        sv = np.linalg.svd(GN, compute_uv=False)
-        feasible = bool(sv.size == nx and sv.min() > 1e-10 * max(1.0, sv.max()))
-        Z = _null_space(GN)
-        red = Z.T @ H @ Z if Z.size else np.zeros((0, 0))
-        K_kkt = np.block([[H, GN.T], [GN, np.zeros((nx, nx))]])
-        rhs_x = np.vstack([-F, -PN])
-        rhs_c = np.concatenate([-h, np.zeros(nx)])
-        sol_x = np.linalg.lstsq(K_kkt, rhs_x, rcond=None)[0][: N * nu]
-        sol_c = np.linalg.lstsq(K_kkt, rhs_c, rcond=None)[0][: N * nu]
-    else:
-        red = H
-        sol_x = np.linalg.solve(H, -F) if np.linalg.eigvalsh(H).min() > 0 else np.linalg.lstsq(H, -F, rcond=None)[0]
-        sol_c = np.linalg.lstsq(H, -h, rcond=None)[0]
-    red_min = float(np.linalg.eigvalsh(red).min()) if red.size else float("inf")
-    K, kff = sol_x[:nu], sol_c[:nu]
-    Acl = A + B @ K
+    rr = riccati_recursion(lqa, N, scheme)
+    K, kff = rr.K, rr.k
+    Acl = lqa.A + lqa.B @ K
     rho = float(np.max(np.abs(np.linalg.eigvals(Acl))))
     try:
-        fp = np.linalg.solve(np.eye(nx) - Acl, B @ kff)
+        fp = np.linalg.solve(np.eye(lqa.nx) - Acl, lqa.B @ kff)
     except np.linalg.LinAlgError:
         fp = None
-    ok = feasible and red_min > 0 and rho < 1
+    feasible, convex = rr.feasible_everywhere, rr.strictly_convex
+    if not convex:
+        reason = (f"the LQ-OCP is not strictly convex ({rr.n_negative} negative, {rr.n_zero} zero "
+                  f"reduced-Hessian eigenvalues): it has no unique minimiser, so no feedback")
+    elif not feasible:
+        reason = (f"x_N = x̄ is reachable only from a {lqa.nx - rr.reach_constraints.shape[0]}-dimensional "
+                  f"subspace of initial states; on it the closed-loop spectral radius is {rho:.4g}")
+    elif rho < 1:
+        reason = f"strictly convex, closed-loop spectral radius {rho:.4g} < 1"
+    else:
+        reason = f"strictly convex, but the closed-loop spectral radius is {rho:.4g} >= 1"
     return {"K": K, "k": kff, "spectral_radius": rho, "fixed_point": fp,
-            "reduced_hessian_min_eig": red_min, "feasible": feasible, "stabilizing": bool(ok)}
-
-
-def _null_space(M: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
-    u, sv, vt = np.linalg.svd(M)
-    rank = int((sv > rtol * max(1.0, sv.max() if sv.size else 0.0)).sum())
-    return vt[rank:].T
+            "reduced_hessian_min_eig": rr.min_pivot, "convex": convex, "feasible": feasible,
+            "stabilizing": bool(feasible and convex and rho < 1), "reason": reason}

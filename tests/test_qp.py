@@ -131,14 +131,20 @@ def test_resolve_updates_vectors_only(cstr_lq):
     assert not np.allclose(a.u, b.u)
 
 
-def test_not_dissipative_raises():
-    """ℓ = -x² + u² with x+ = x + u: no storage convexifies it (x can grow for free)."""
-    prob = lq.EconomicOCP(lambda x, u: 0.9 * x + u, lambda x, u: -x[0] ** 2 + 0.01 * u[0] ** 2, 1, 1,
+def test_not_convex_raises_with_evidence():
+    """x+ = x + u, ℓ = x² - 3u²: the SOP optimum 0 is interior, but no symmetric P
+    makes W̃(P) = [[2, -P], [-P, -6 - P]] positive definite (P² + 2P + 12 > 0), and
+    the input weight -3 makes every LQ-OCP of scheme (ii) non-convex."""
+    prob = lq.EconomicOCP(lambda x, u: x + u, lambda x, u: x[0] ** 2 - 3 * u[0] ** 2, 1, 1,
                           x_bounds=([-1], [1]), u_bounds=([-1], [1]))
     ss = lq.solve_steady_state(prob)
     lqa = lq.linearize(prob, ss)
-    with pytest.raises(lq.SolverError, match="local strict dissipativity fails"):
+    with pytest.raises(lq.SolverError, match=r"scheme \(ii\) with N = 5 is not convex "
+                                             r"\(reduced Hessian eigenvalue -[0-9.]+\)"):
         lq.solve_lq_ocp(lqa, [0.1], 5, "ii")
+    with pytest.raises(lq.SolverError) as err:
+        lq.solve_lq_ocp(lqa, [0.1], 5, "ii")
+    assert "dissipativ" not in str(err.value)
 
 
 def test_bad_solver_name(cstr_lq):

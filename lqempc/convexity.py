@@ -1,0 +1,163 @@
+"""Convexity of the LQ-OCP per (scheme, N): the exact test.
+
+The LQ-OCP (eq. lqr_ocp) has a unique solution iff its Hessian is positive
+definite on the null space of its equality constraints (initial state,
+dynamics and, in scheme (i), ``Δx_N = 0``): the *reduced Hessian*.  This
+depends on the scheme and on ``N``, not on the model alone, and is decided
+exactly (in ``O(N)`` work) by the inertia of the stage pivots of
+:func:`lqempc.riccati.riccati_recursion`.  A quadratic storage with
+``W̃(P) ⪰ 0`` is only a sufficient condition.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+import scipy.sparse as sp
+
+from .lq import LQApproximation
+from .problem import Scheme, as_scheme, check_horizon
+from .riccati import riccati_recursion
+
+__all__ = ["Convexity", "lq_ocp_convexity", "equality_qp_data", "dense_reduced_hessian", "DENSE_LIMIT"]
+
+#: the evidence eigenvalue is computed densely up to this many variables
+DENSE_LIMIT = 800
+
+
+@dataclass(frozen=True)
+class Convexity:
+    """Verdict on the convexity of one LQ-OCP.
+
+    Attributes
+    ----------
+    scheme : Scheme
+    N : int
+    strictly_convex : bool
+        Reduced Hessian positive definite (exact, from the Riccati pivots).
+    convex : bool
+        Reduced Hessian positive semidefinite (no negative pivot).
+    n_negative, n_zero, dim : int
+        Negative and zero eigenvalues of the reduced Hessian, and its size.
+    min_pivot : float
+        Smallest Riccati pivot eigenvalue (same sign as the smallest
+        reduced-Hessian eigenvalue).
+    min_eigenvalue : float or None
+        Smallest eigenvalue of ``ZᵀHZ`` with ``Z`` an orthonormal null-space
+        basis, computed densely for problems of up to :data:`DENSE_LIMIT`
+        variables (``None`` above).
+    feasible_everywhere : bool
+        Scheme (i): ``x_N = x̄`` reachable to first order from every ``x̂``.
+    """
+
+    scheme: Scheme
+    N: int
+    strictly_convex: bool
+    convex: bool
+    n_negative: int
+    n_zero: int
+    dim: int
+    min_pivot: float
+    min_eigenvalue: Optional[float]
+    feasible_everywhere: bool = True
+
+    def evidence(self) -> str:
+        """``"reduced Hessian eigenvalue -0.31"`` (or the Riccati pivot when not computed)."""
+        if self.min_eigenvalue is not None:
+            return f"reduced Hessian eigenvalue {self.min_eigenvalue:.3g}"
+        return f"Riccati pivot {self.min_pivot:.3g}, {self.n_negative} negative eigenvalues"
+
+    def describe(self) -> str:
+        word = ("strictly convex" if self.strictly_convex else
+                "convex but not strictly" if self.convex else "not convex")
+        return f"the LQ-OCP of scheme ({self.scheme.value}) with N = {self.N} is {word} ({self.evidence()})"
+
+    def to_dict(self) -> dict:
+        return {"scheme": self.scheme.value, "N": self.N, "strictly_convex": self.strictly_convex,
+                "convex": self.convex, "n_negative": self.n_negative, "n_zero": self.n_zero,
+                "dim": self.dim, "min_pivot": self.min_pivot, "min_eigenvalue": self.min_eigenvalue,
+                "feasible_everywhere": self.feasible_everywhere}
+
+
+def lq_ocp_convexity(lqa: LQApproximation, N: int, scheme, *, eigenvalue: bool = True) -> Convexity:
+    """Decide whether the LQ-OCP of ``(scheme, N)`` is strictly convex on its equality set.
+
+    Parameters
+    ----------
+    lqa : LQApproximation
+    N : int
+    scheme : Scheme or str
+    eigenvalue : bool
+        Also compute the smallest reduced-Hessian eigenvalue densely (small
+        problems only) as evidence for messages.
+
+    Returns
+    -------
+    Convexity
+
+    Notes
+    -----
+    The verdict is the inertia of the block LDLᵀ factorisation of the reduced
+    Hessian that the Riccati recursion performs stage by stage
+    (:func:`lqempc.riccati.riccati_recursion`), ``O(N(n_x+n_u)³)``.
+    """
+    N = check_horizon(N)
+    s = as_scheme(scheme)
+    rr = riccati_recursion(lqa, N, s)
+    n_var = (N + 1) * lqa.nx + N * lqa.nu
+    ev = None
+    if eigenvalue and n_var <= DENSE_LIMIT:
+        red = dense_reduced_hessian(lqa, N, s)
+        ev = float(np.linalg.eigvalsh(red).min()) if red.size else float("inf")
+    return Convexity(scheme=s, N=N, strictly_convex=rr.strictly_convex, convex=rr.n_negative == 0,
+                     n_negative=rr.n_negative, n_zero=rr.n_zero, dim=rr.dim, min_pivot=rr.min_pivot,
+                     min_eigenvalue=ev, feasible_everywhere=rr.feasible_everywhere)
+
+
+def equality_qp_data(lqa: LQApproximation, N: int, scheme) -> tuple:
+    """Hessian ``H`` and equality Jacobian ``E`` of the LQ-OCP in ``y = [Δx_0..Δx_N, Δu_0..Δu_{N-1}]``.
+
+    Returns
+    -------
+    H : scipy.sparse.csr_matrix
+        Block diagonal: ``W`` for every stage, ``V_f,xx = 0`` at the end.
+    E : scipy.sparse.csr_matrix
+        Rows ``Δx_0``, ``AΔx_k + BΔu_k - Δx_{k+1}`` and, in scheme (i), ``Δx_N``.
+    """
+    s = as_scheme(scheme)
+    nx, nu = lqa.nx, lqa.nu
+    nX = (N + 1) * nx
+    perm = stage_permutation(nx, nu, N)  # stage order -> [X; U] order
+    blocks = [lqa.W] * N + [lqa.terminal_cost(s)[0]]
+    Hs = sp.block_diag(blocks, format="csr")
+    Pm = sp.csr_matrix((np.ones(perm.size), (perm, np.arange(perm.size))), shape=(perm.size, perm.size))
+    H = (Pm @ Hs @ Pm.T).tocsr()
+    rows = [sp.hstack([sp.eye(nx), sp.csr_matrix((nx, nX - nx + N * nu))])]
+    Ax = sp.kron(sp.eye(N), lqa.A)
+    Ax = sp.hstack([Ax, sp.csr_matrix((N * nx, nx))]) - sp.hstack([sp.csr_matrix((N * nx, nx)), sp.eye(N * nx)])
+    rows.append(sp.hstack([Ax, sp.kron(sp.eye(N), lqa.B)]))
+    if s is Scheme.TERMINAL_EQUALITY:
+        rows.append(sp.hstack([sp.csr_matrix((nx, N * nx)), sp.eye(nx), sp.csr_matrix((nx, N * nu))]))
+    return H, sp.vstack(rows).tocsr()
+
+
+def stage_permutation(nx: int, nu: int, N: int) -> np.ndarray:
+    """Index map from the stage order ``[x_0, u_0, x_1, …, u_{N-1}, x_N]`` to ``[X; U]``."""
+    nX = (N + 1) * nx
+    idx = []
+    for k in range(N):
+        idx += list(range(k * nx, (k + 1) * nx)) + list(range(nX + k * nu, nX + (k + 1) * nu))
+    idx += list(range(N * nx, nX))
+    return np.asarray(idx, int)
+
+
+def dense_reduced_hessian(lqa: LQApproximation, N: int, scheme) -> np.ndarray:
+    """``ZᵀHZ`` with ``Z`` an orthonormal basis of ``ker E`` (dense; small problems only)."""
+    from scipy.linalg import null_space
+
+    H, E = equality_qp_data(lqa, N, scheme)
+    Z = null_space(E.toarray(), rcond=1e-10)
+    red = Z.T @ H.toarray() @ Z
+    return 0.5 * (red + red.T)
