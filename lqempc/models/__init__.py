@@ -3,10 +3,13 @@
 ``cstr`` is the paper's reactor (eq. ex_nonlin, with its sign corrected);
 ``lq_example`` is a linear-quadratic model with an indefinite Hessian whose
 steady state and LQ approximation are known in closed form;
-``bound_active`` has its optimal steady state on an input bound.
+``bound_active`` has its optimal steady state on an input bound;
+``indefinite_storage`` is strictly dissipative only with an indefinite
+storage; ``active_indefinite`` has an indefinite ``W`` that is positive
+definite on the critical cone of its active bound.
 """
 
 from .cstr import cstr
-from .examples import bound_active, lq_example
+from .examples import active_indefinite, bound_active, indefinite_storage, lq_example
 
-__all__ = ["cstr", "lq_example", "bound_active"]
+__all__ = ["cstr", "lq_example", "bound_active", "indefinite_storage", "active_indefinite"]

@@ -1,0 +1,180 @@
+"""Exact convexity of the LQ-OCP, the three convexifications, and their dual maps."""
+
+import numpy as np
+import pytest
+from scipy.linalg import null_space
+
+import lqempc as lq
+from lqempc.convexity import lq_ocp_convexity
+from lqempc.lq import LQApproximation, lq_model
+from lqempc.qp import LQOCPSolver
+from lqempc.structure import euler_lagrange_residuals, max_residual
+
+SOLVERS = ["osqp", "clarabel"]
+
+
+def brute_force_reduced_hessian(lqa, N, scheme):
+    """Condense in U (x_0 = 0) by forward simulation, then restrict to ker of the
+    terminal map in (i): numpy only, no shared code with lqempc."""
+    nx, nu = lqa.nx, lqa.nu
+    n = N * nu
+    cols_x, cols_u = [], []
+    for j in range(n):  # the linear map U -> (X, U), one unit input at a time
+        U = np.zeros(n); U[j] = 1.0
+        U = U.reshape(N, nu)
+        X = np.zeros((N + 1, nx))
+        for k in range(N):
+            X[k + 1] = lqa.A @ X[k] + lqa.B @ U[k]
+        cols_x.append(X.reshape(-1)); cols_u.append(U.reshape(-1))
+    Mx, Mu = np.array(cols_x).T, np.array(cols_u).T
+    H = np.zeros((n, n))
+    for k in range(N):
+        Zk = np.vstack([Mx[k * nx:(k + 1) * nx], Mu[k * nu:(k + 1) * nu]])
+        H += Zk.T @ lqa.W @ Zk
+    M = np.vstack([Mx, Mu])  # columns: the feasible directions in (X, U)
+    if scheme == "i":
+        Zt = null_space(Mx[N * nx:], rcond=1e-10)
+        M, H = M @ Zt, Zt.T @ H @ Zt
+    if H.size == 0:
+        return H
+    # orthonormalise the basis so that eigenvalues are those of ZᵀHZ with Z orthonormal
+    Q, R = np.linalg.qr(M)
+    Ri = np.linalg.inv(R)
+    red = Ri.T @ H @ Ri
+    return 0.5 * (red + red.T)
+
+
+def random_lqa(rng, nx, nu, shift, uncontrollable=False):
+    A = rng.normal(size=(nx, nx)) * 0.6
+    B = rng.normal(size=(nx, nu))
+    if uncontrollable and nx > 1:
+        B[0] = 0.0; A[0, 1:] = 0.0
+    G = rng.normal(size=(nx + nu, nx + nu))
+    W = G @ G.T / (nx + nu) - shift * np.eye(nx + nu)
+    z = np.zeros
+    return LQApproximation(A=A, B=B, C=z((0, nx)), D=z((0, nu)), Q=W[:nx, :nx], S=W[:nx, nx:],
+                           R=W[nx:, nx:], q=rng.normal(size=nx), r=rng.normal(size=nu), g_bar=z(0),
+                           x_bar=z(nx), u_bar=z(nu), lam_bar=rng.normal(size=nx), mu_bar=z(0))
+
+
+def test_verdict_matches_dense_reduced_hessian():
+    rng = np.random.default_rng(1)
+    checked = {True: 0, False: 0}
+    for trial in range(120):
+        nx, nu = int(rng.integers(1, 4)), int(rng.integers(1, 3))
+        lqa = random_lqa(rng, nx, nu, rng.uniform(-0.2, 0.6), uncontrollable=trial % 3 == 0)
+        for s in ("i", "ii", "iii"):
+            for N in (1, 2, 4):
+                red = brute_force_reduced_hessian(lqa, N, s)
+                e = np.linalg.eigvalsh(red) if red.size else np.zeros(0)
+                if e.size and np.min(np.abs(e)) < 1e-6:
+                    continue  # too close to singular for a sign verdict
+                c = lq_ocp_convexity(lqa, N, s)
+                assert c.strictly_convex == bool(np.all(e > 0)), (trial, s, N, e)
+                assert c.n_negative == int((e < 0).sum())
+                if e.size:
+                    assert c.min_eigenvalue == pytest.approx(e.min(), rel=1e-6, abs=1e-9)
+                checked[c.strictly_convex] += 1
+    assert checked[True] > 50 and checked[False] > 50
+
+
+@pytest.fixture(scope="module")
+def indef():
+    prob = lq.models.indefinite_storage()
+    ss = lq.solve_steady_state(prob)
+    return prob, ss, lq.linearize(prob, ss)
+
+
+def test_indefinite_storage_model_is_dissipative_with_its_storage(indef):
+    prob, ss, lqa = indef
+    d = lq.models.examples.INDEFINITE_STORAGE_DATA
+    from lqempc.dissipativity import rotation_hessian
+
+    np.testing.assert_allclose(rotation_hessian(lqa, d["P"]), d["M"], atol=1e-10)
+    assert lq.quadratic_storage(lqa, psd=False).margin > 0.1
+    assert lq.quadratic_storage(lqa, psd=True).margin < 0  # no P ⪰ 0 convexifies it
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_indefinite_storage_scheme_i_equals_ipopt(indef, solver):
+    prob, ss, lqa = indef
+    x0 = ss.x + np.array([0.8, -0.5])
+    N = 8
+    nl = lq.solve_ocp(prob, x0, N, "i", steady_state=ss, method="ipopt")
+    qp = lq.solve_lq_ocp(lqa, x0, N, "i", solver=solver)
+    assert nl.success and qp.success
+    np.testing.assert_allclose(qp.x, nl.x, atol=1e-6)
+    np.testing.assert_allclose(qp.u, nl.u, atol=1e-6)
+    np.testing.assert_allclose(qp.lam, nl.lam, atol=1e-6)
+    res = euler_lagrange_residuals(lq_model(lqa), qp, "i", x0, x_bar=ss.x)
+    assert max_residual(res) < 1e-6
+
+
+@pytest.mark.parametrize("scheme", ["ii", "iii"])
+def test_indefinite_storage_free_end_refused(indef, scheme):
+    prob, ss, lqa = indef
+    c = lq_ocp_convexity(lqa, 6, scheme)
+    assert not c.convex and c.min_eigenvalue < 0
+    with pytest.raises(lq.SolverError, match=rf"scheme \({scheme}\) with N = 6 is not convex "
+                                             rf"\(reduced Hessian eigenvalue {c.min_eigenvalue:.3g}\)"):
+        lq.solve_lq_ocp(lqa, ss.x, 6, scheme)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_augmented_lagrangian_when_no_storage_exists(solver):
+    """x+ = x + u, ℓ = x² - 0.3u²: not dissipative (a < 4b), yet scheme (i) with N = 2
+    has the reduced Hessian a/2 - b = 0.2 > 0 along u_0 = -u_1."""
+    prob = lq.EconomicOCP(lambda x, u: x + u, lambda x, u: x[0] ** 2 - 0.3 * u[0] ** 2, 1, 1,
+                          x_bounds=([-5], [5]), u_bounds=([-5], [5]))
+    ss = lq.solve_steady_state(prob)
+    lqa = lq.linearize(prob, ss)
+    assert lq.quadratic_storage(lqa, psd=False).margin < 0
+    s = LQOCPSolver(lqa, 2, "i", solver)
+    assert s.convexification.kind == "augmented-lagrangian"
+    # unit feasible direction (x_1, u_0, u_1) = (1, 1, -1)/√3: Hessian value (2 - 0.6 - 0.6)/3
+    assert s.convexification.convexity.min_eigenvalue == pytest.approx(0.8 / 3, rel=1e-8)
+    x0 = np.array([0.7])
+    sol = s.solve(x0)
+    assert sol.success
+    # closed form: u_1 = -x_0 - u_0, minimise (x_0+u_0)² - 0.3 u_0² - 0.3 (x_0+u_0)²
+    u0 = -0.7 * x0[0] / (0.7 - 0.3)
+    np.testing.assert_allclose(sol.u[:, 0], [u0, -x0[0] - u0], atol=1e-6)
+    res = euler_lagrange_residuals(lq_model(lqa), sol, "i", x0, x_bar=ss.x)
+    assert max_residual(res) < 1e-6
+    with pytest.raises(lq.SolverError, match=r"scheme \(ii\) with N = 1 is not convex"):
+        LQOCPSolver(lqa, 1, "ii", solver)
+
+
+@pytest.fixture(scope="module")
+def active():
+    prob = lq.models.active_indefinite()
+    ss = lq.solve_steady_state(prob)
+    return prob, ss, lq.linearize(prob, ss)
+
+
+def test_active_indefinite_closed_form(active):
+    prob, ss, lqa = active
+    np.testing.assert_allclose(ss.x, [1.6], atol=1e-8)
+    np.testing.assert_allclose(ss.u, [0.8, 1.0], atol=1e-8)
+    np.testing.assert_allclose(ss.lam, [-1.6], atol=1e-8)
+    assert ss.mu[prob.g_names().index("u[1] <= ub")] == pytest.approx(2.0, abs=1e-7)
+    np.testing.assert_allclose(np.linalg.eigvalsh(lqa.W), [-1, 2, 2], atol=1e-9)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("scheme", ["ii", "iii"])
+def test_critical_cone_convexification_is_exact(active, solver, scheme):
+    prob, ss, lqa = active
+    x0 = np.array([1.2])
+    s = LQOCPSolver(lqa, 6, scheme, solver)
+    assert s.convexification.kind == "critical-cone"
+    assert s.convexification.active_rows == (prob.g_names().index("u[1] <= ub"),)
+    qp = s.solve(x0)
+    nl = lq.solve_ocp(prob, x0, 6, scheme, steady_state=ss, method="ipopt")
+    assert qp.success and nl.success
+    np.testing.assert_allclose(qp.u, nl.u, atol=1e-6)
+    np.testing.assert_allclose(qp.x, nl.x, atol=1e-6)
+    np.testing.assert_allclose(qp.lam, nl.lam, atol=1e-5)
+    np.testing.assert_allclose(qp.mu, nl.mu, atol=1e-5)
+    res = euler_lagrange_residuals(lq_model(lqa), qp, scheme, x0, x_bar=ss.x, lam_bar=ss.lam)
+    assert max_residual(res) < 1e-6
