@@ -19,10 +19,11 @@ def main():
     inv = lq.adjoint_invariance(prob, a.N, steady_state=ss)
     for s, r in inv.items():
         print(f"({s}) u0 = {r.u0[0]:.6f}  |u0-ū| = {r.u0_error:.2e}  |λ0-λ̄| = {r.lam0_error:.3g} "
-              f"(observable part {r.lam0_error_observable:.2e})  invariant = {r.invariant}  "
+              f"(observable part {r.lam0_error_observable:.2e}, canonical {r.lam0_error_canonical:.2e})  "
+              f"invariant = {r.invariant}  "
               f"LQ prediction = {r.predicted_invariant}")
     Path(a.out).mkdir(parents=True, exist_ok=True)
-    lq.plotting.plot_adjoints({s.value: r for s, r in inv.items()}, ss.lam, ss.u).savefig(
+    lq.plotting.plot_adjoints({s.value: r for s, r in inv.items()}, ss.lam, ss.u, raw=True).savefig(
         Path(a.out) / "adjoints.png", dpi=100)
 
 

@@ -9,7 +9,8 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
-from .dissipativity import QuadraticStorage, quadratic_storage
+from .dissipativity import QuadraticStorage, storage_for
+from .exceptions import SolverError
 from .jsonable import jsonable
 from .lq import linearize
 from .problem import EconomicOCP, Scheme, check_horizon
@@ -64,15 +65,11 @@ class AssumptionReport(dict):
         return f"AssumptionReport({self.model!r}, {{{', '.join(f'{k}: {c.holds}' for k, c in self.items())}}})"
 
 
-def _active_rows(prob: EconomicOCP, ss: SteadyState, g_bar: np.ndarray) -> np.ndarray:
-    bound = np.concatenate([prob.x_ub, prob.x_lb, prob.u_ub, prob.u_lb, np.zeros(prob.nh)])
-    scale = np.maximum(1.0, np.where(np.isfinite(bound), np.abs(bound), 1.0))
-    return np.nonzero(np.isfinite(g_bar) & (g_bar >= -ACTIVE_TOL * scale))[0]
 
 
 def check_multiplier_unique(prob, ss, lqa) -> Check:
     nx = prob.nx
-    act = _active_rows(prob, ss, lqa.g_bar)
+    act = lqa.active_rows(ACTIVE_TOL)
     J = np.vstack([np.hstack([lqa.A - np.eye(nx), lqa.B]), np.hstack([lqa.C, lqa.D])[act]])
     sv = np.linalg.svd(J, compute_uv=False)
     smin = float(sv.min()) if sv.size == J.shape[0] else 0.0
@@ -90,7 +87,7 @@ def check_multiplier_unique(prob, ss, lqa) -> Check:
 
 
 def check_interior(prob, ss, lqa) -> Check:
-    act = _active_rows(prob, ss, lqa.g_bar)
+    act = lqa.active_rows(ACTIVE_TOL)
     names = prob.g_names()
     rows = [{"constraint": names[i], "g": float(lqa.g_bar[i]), "mu": float(ss.mu[i])} for i in act]
     if not rows:
@@ -157,20 +154,52 @@ def check_adjoint_observable(lqa) -> Check:
                  {"unobservable_basis": V.T}, "(2(ii))")
 
 
-def check_local_dissipativity(lqa, st: QuadraticStorage) -> Check:
+def check_strict_complementarity(prob, lqa) -> Check:
+    act = lqa.active_rows(ACTIVE_TOL)
+    names = prob.g_names()
+    rows = [{"constraint": names[i], "mu": float(lqa.mu_bar[i])} for i in act]
+    if not rows:
+        return Check("strict_complementarity", True, "no constraint is active at (x̄, ū): nothing to check.",
+                     {"active": []}, "3(iii)")
+    ok = lqa.strictly_complementary(act)
+    desc = ", ".join(f"{r['constraint']} (μ̄ = {r['mu']:.3g})" for r in rows)
+    if ok:
+        return Check("strict_complementarity", True,
+                     f"every active constraint has a positive multiplier: {desc}; the active set is "
+                     "locally stable and dissipativity is tested on its critical cone.", {"active": rows},
+                     "3(iii)")
+    return Check("strict_complementarity", False,
+                 f"an active constraint has a zero multiplier: {desc}; the critical cone is not a subspace.",
+                 {"active": rows}, "3(iii)")
+
+
+def check_local_dissipativity(prob, lqa, st: QuadraticStorage) -> Check:
+    """Local strict dissipativity: ``W̃(P) ≻ 0`` for a symmetric ``P``, on the critical cone when
+    constraints are active (``st`` must be the storage for those rows)."""
+    names = prob.g_names()
+    act = lqa.active_rows(ACTIVE_TOL)
+    data = st.to_dict()
+    if act.size and not lqa.strictly_complementary(act):
+        return Check("local_strict_dissipativity", None,
+                     "constraints are active at (x̄, ū) without strict complementarity "
+                     f"({', '.join(names[i] for i in act)}): the critical cone is not a subspace and the "
+                     "quadratic test does not apply; inconclusive.", data, "1 (local)")
+    where = ("on all of R^(nx+nu)" if not st.active_rows else
+             "on the critical cone of the active rows " + ", ".join(
+                 f"{names[i]} (μ̄ = {lqa.mu_bar[i]:.3g})" for i in st.active_rows))
+    data["active_names"] = [names[i] for i in st.active_rows]
     if not st.success:
         return Check("local_strict_dissipativity", None,
-                     f"the storage SDP did not solve (status {st.status}); inconclusive.",
-                     st.to_dict(), "1 (local)")
+                     f"the storage SDP did not solve (status {st.status}); inconclusive.", data, "1 (local)")
     if st.margin > 1e-9:
         return Check("local_strict_dissipativity", True,
-                     f"a quadratic storage ½ΔxᵀPΔx rotates the Lagrangian Hessian W to a positive definite "
-                     f"matrix (smallest eigenvalue {st.margin:.3g}): strictly dissipative near (x̄, ū).",
-                     st.to_dict(), "1 (local)")
+                     f"a quadratic storage ½ΔxᵀPΔx (P symmetric) rotates the Lagrangian Hessian W to a matrix "
+                     f"positive definite {where} (smallest eigenvalue {st.margin:.3g}): strictly dissipative "
+                     "near (x̄, ū).", data, "1 (local)")
     return Check("local_strict_dissipativity", False,
-                 f"no quadratic storage makes the rotated Hessian positive definite (best margin "
+                 f"no quadratic storage makes the rotated Hessian positive definite {where} (best margin "
                  f"{st.margin:.3g}): not strictly dissipative near (x̄, ū) in the quadratic sense.",
-                 st.to_dict(), "1 (local)")
+                 data, "1 (local)")
 
 
 def check_sampled_dissipativity(prob, ss, lqa, st: QuadraticStorage, n_samples: int = 2048,
@@ -213,47 +242,84 @@ def check_sampled_dissipativity(prob, ss, lqa, st: QuadraticStorage, n_samples: 
                  "still work, so this is inconclusive.", data, "1")
 
 
+def check_lq_convex(lqa, N: int) -> Check:
+    """Exact convexity of the LQ-OCP per scheme for the horizons ``1..N`` (Riccati pivots)."""
+    from .convexity import lq_ocp_convexity
+
+    per = {}
+    for s in Scheme:
+        vs = [lq_ocp_convexity(lqa, n, s, eigenvalue=(n == N)) for n in range(1, N + 1)]
+        per[s.value] = {"tested": list(range(1, N + 1)),
+                        "strictly_convex": [v.N for v in vs if v.strictly_convex],
+                        "at_N": vs[-1].to_dict(), "evidence": vs[-1].evidence()}
+    ok = all(N in d["strictly_convex"] for d in per.values())
+
+    def span(d):
+        c = d["strictly_convex"]
+        if not c:
+            return "none"
+        if c == list(range(c[0], c[-1] + 1)):
+            return f"N = {c[0]}" if c[0] == c[-1] else f"N = {c[0]}..{c[-1]}"
+        return "N = " + ", ".join(map(str, c))
+
+    desc = "; ".join(f"({k}) {span(d)} ({d['evidence']} at N = {N})" for k, d in per.items())
+    return Check("lq_ocp_convex", bool(ok),
+                 f"the LQ-OCP is strictly convex on its feasible set (reduced Hessian ≻ 0, exact test) for: "
+                 f"{desc}; horizons 1..{N} tested.", {"per_scheme": per, "N": N}, "(3(ii))")
+
+
 def check_lq_rh(lqa, N: int) -> Check:
     per = {}
     for s in Scheme:
         fb = lq_feedback(lqa, N, s)
-        per[s.value] = {k: fb[k] for k in ("spectral_radius", "reduced_hessian_min_eig", "feasible",
-                                           "stabilizing", "K", "k", "fixed_point")}
-    iii = per["iii"]
-    desc = ", ".join(f"({k}) ρ = {v['spectral_radius']:.4g}{'' if v['feasible'] else ' (x_N = x̄ not reachable from every x̂)'}"
-                     for k, v in per.items())
-    holds = bool(iii["stabilizing"])
-    word = "stabilizes" if holds else "does not stabilize"
-    return Check("lq_receding_horizon_stabilizing", holds,
-                 f"with N = {N} the LQ-OCP receding-horizon feedback {word} (A, B) for scheme (iii); "
-                 f"closed-loop spectral radii {desc}.", {"per_scheme": per, "N": N}, "3(ii)")
+        per[s.value] = {k: fb[k] for k in ("spectral_radius", "reduced_hessian_min_eig", "convex", "feasible",
+                                           "stabilizing", "K", "k", "fixed_point", "reason")}
+    desc = "; ".join(f"({k}) {'yes' if v['stabilizing'] else 'no'}: {v['reason']}" for k, v in per.items())
+    holds = any(v["stabilizing"] for v in per.values())
+    return Check("lq_receding_horizon_stabilizing", bool(holds),
+                 f"N = {N}, LQ-OCP receding-horizon feedback stabilizes (A, B) per scheme — {desc}.",
+                 {"per_scheme": per, "N": N}, "3(ii)")
 
 
-def check_second_order(prob, ss, lqa, N: int) -> Check:
+def _second_order_one(prob, ss, lqa, N, s) -> dict:
     from .compare import compare_lq_nl
 
     try:
-        cmp = compare_lq_nl(prob, N, "iii", steady_state=ss, lqa=lqa)
-    except Exception as exc:  # e.g. the LQ-OCP cannot be convexified
-        return Check("lq_nl_second_order", None, f"comparison not possible: {exc}", {}, "3(iii)")
+        cmp = compare_lq_nl(prob, N, s, steady_state=ss, lqa=lqa)
+    except SolverError as exc:  # the LQ-OCP is not convex for this scheme and N
+        return {"defined": False, "reason": str(exc)}
     orders = {k: cmp.order[k] for k in ("x", "u", "lam")}
-    worst = max(float(np.nanmax(cmp.errors[k])) if np.isfinite(cmp.errors[k]).any() else np.nan
-                for k in ("x", "u", "lam"))
+    errs = [cmp.errors[k] for k in ("x", "u", "lam")]
+    worst = max((float(np.nanmax(e)) for e in errs if np.isfinite(e).any()), default=np.nan)
+    out = {"defined": True, "order": orders, "radii": cmp.radii, "errors": cmp.errors,
+           "excluded": cmp.excluded, "failures": len(cmp.failures)}
     if np.isfinite(worst) and worst < 1e-8:
-        return Check("lq_nl_second_order", True,
-                     f"scheme (iii), N = {N}: LQ and nonlinear solutions agree to solver accuracy "
-                     f"(largest error {worst:.2g}); the LQ approximation is exact for this model.",
-                     {"order": orders, "radii": cmp.radii, "errors": cmp.errors}, "3(iii)")
-    if any(not np.isfinite(v) for v in orders.values()):
-        return Check("lq_nl_second_order", None,
-                     f"LQ and nonlinear solutions could not be compared at enough radii (orders {orders}).",
-                     {"order": orders, "failures": cmp.failures}, "3(iii)")
-    ok = all(abs(v - 2.0) < 0.3 for v in orders.values())
-    return Check("lq_nl_second_order", bool(ok),
-                 f"scheme (iii), N = {N}: LQ-vs-nonlinear errors shrink with slopes "
-                 f"x {orders['x']:.2f}, u {orders['u']:.2f}, λ {orders['lam']:.2f} "
-                 f"({'close to' if ok else 'not'} the order 2 of Assumption 3(iii)).",
-                 {"order": orders, "radii": cmp.radii, "errors": cmp.errors}, "3(iii)")
+        out.update(holds=True, text=f"exact (largest error {worst:.2g})")
+    elif any(not np.isfinite(v) for v in orders.values()):
+        out.update(holds=None, text=f"too few radii solved (orders {orders})")
+    else:
+        ok = all(v > 1.7 for v in orders.values())
+        lam = "λ mod unobservable subspace" if s is Scheme.TERMINAL_EQUALITY else "λ"
+        out.update(holds=bool(ok), text=f"slopes x {orders['x']:.2f}, u {orders['u']:.2f}, {lam} {orders['lam']:.2f}")
+    return out
+
+
+def check_second_order(prob, ss, lqa, N: int) -> Check:
+    """Assumption 3(iii) per scheme where the LQ-OCP is defined; the verdict is scheme (iii)'s,
+    the scheme whose analysis uses it."""
+    per = {s.value: _second_order_one(prob, ss, lqa, N, s) for s in Scheme}
+    parts = []
+    for k, d in per.items():
+        if not d["defined"]:
+            parts.append(f"({k}) not defined: {d['reason']}")
+        else:
+            v = {True: "order 2", False: "not order 2", None: "?"}[d["holds"]]
+            parts.append(f"({k}) {v}: {d['text']}")
+    iii = per["iii"]
+    holds = iii.get("holds") if iii["defined"] else None
+    return Check("lq_nl_second_order", holds,
+                 f"N = {N}, LQ-vs-nonlinear errors as x̂ → x̄ per scheme — " + "; ".join(parts) + ".",
+                 {"per_scheme": per, "N": N}, "3(iii)")
 
 
 def check_assumptions(prob: EconomicOCP, steady_state: Optional[SteadyState] = None, N: int = 10, *,
@@ -276,9 +342,12 @@ def check_assumptions(prob: EconomicOCP, steady_state: Optional[SteadyState] = N
     AssumptionReport
         Checks ``multiplier_unique`` (Ass. 3(i)), ``steady_state_interior``
         (2(iii)), ``controllable`` (2(ii)), ``stabilizable``,
-        ``adjoint_observable``, ``local_strict_dissipativity`` and
-        ``sampled_strict_dissipativity`` (Ass. 1), ``lq_receding_horizon_stabilizing``
-        (3(ii)), ``lq_nl_second_order`` (3(iii)).
+        ``strict_complementarity``, ``adjoint_observable``,
+        ``local_strict_dissipativity`` (on the critical cone of the active
+        rows when there are any) and ``sampled_strict_dissipativity``
+        (Ass. 1), ``lq_ocp_convex`` (exact, per scheme and horizon),
+        ``lq_receding_horizon_stabilizing`` (3(ii), per scheme) and
+        ``lq_nl_second_order`` (3(iii), per scheme where defined).
 
     Notes
     -----
@@ -296,9 +365,13 @@ def check_assumptions(prob: EconomicOCP, steady_state: Optional[SteadyState] = N
     lqa = linearize(prob, ss)
     checks = [check_multiplier_unique(prob, ss, lqa), check_interior(prob, ss, lqa)]
     checks += list(check_controllable(lqa))
-    storage = quadratic_storage(lqa, psd=False)  # one SDP for both dissipativity checks
-    checks += [check_adjoint_observable(lqa), check_local_dissipativity(lqa, storage),
-               check_sampled_dissipativity(prob, ss, lqa, storage, n_samples), check_lq_rh(lqa, N)]
+    act = lqa.active_rows(ACTIVE_TOL)
+    cone = act if act.size and lqa.strictly_complementary(act) else None
+    storage = storage_for(lqa, psd=False, active=cone)  # one SDP for both dissipativity checks
+    checks += [check_strict_complementarity(prob, lqa), check_adjoint_observable(lqa),
+               check_local_dissipativity(prob, lqa, storage),
+               check_sampled_dissipativity(prob, ss, lqa, storage, n_samples), check_lq_convex(lqa, N),
+               check_lq_rh(lqa, N)]
     if compare:
         checks.append(check_second_order(prob, ss, lqa, N))
     return AssumptionReport(checks, prob.name, N)

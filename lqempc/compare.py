@@ -7,14 +7,16 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .dissipativity import quadratic_storage
+from .dissipativity import storage_for
 from .lq import LQApproximation, linearize
+from .riccati import riccati_recursion
+from .systems import unobservable_subspace
 from .ocp import OCPSolver
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon
 from .qp import LQOCPSolver
 from .steady_state import SteadyState, solve_steady_state
 
-__all__ = ["LQComparison", "compare_lq_nl", "default_directions", "fit_order"]
+__all__ = ["LQComparison", "compare_lq_nl", "default_directions", "fit_order", "reachable_directions"]
 
 QUANTITIES = ("x", "u", "lam")
 
@@ -41,6 +43,12 @@ class LQComparison:
         ``{radius, direction, problem, status}`` for every failed solve.
     samples : list of dict
         One entry per (radius, direction) with the per-quantity errors.
+    excluded : dict
+        Scheme (i): how many of the default directions were left out because
+        ``x_N = x̄`` is not reachable from them to first order, and why.
+    unobservable_basis : ndarray, shape (nx, m)
+        Scheme (i): the unobservable subspace of ``(Aᵀ, Bᵀ)``; ``errors["lam"]``
+        is then measured modulo it (``errors["lam_raw"]`` without).
     """
 
     radii: np.ndarray
@@ -51,13 +59,16 @@ class LQComparison:
     directions: np.ndarray
     failures: list = field(default_factory=list)
     samples: list = field(default_factory=list, repr=False)
+    excluded: dict = field(default_factory=dict)
+    unobservable_basis: Optional[np.ndarray] = None
 
     def to_dict(self) -> dict:
         return {"scheme": str(self.scheme), "N": self.N, "radii": self.radii.tolist(),
                 "errors": {k: [None if not np.isfinite(e) else float(e) for e in v]
                            for k, v in self.errors.items()},
                 "order": {k: (None if not np.isfinite(v) else float(v)) for k, v in self.order.items()},
-                "directions": self.directions.tolist(), "failures": self.failures}
+                "directions": self.directions.tolist(), "failures": self.failures,
+                "excluded": self.excluded}
 
 
 def default_directions(nx: int) -> np.ndarray:
@@ -127,13 +138,18 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
     radii = np.asarray(radii if radii is not None else np.geomspace(r0, r0 / 100, 8), float)
     D = np.asarray(directions if directions is not None else default_directions(prob.nx), float)
     D = D / np.linalg.norm(D, axis=1, keepdims=True)
-    storage = quadratic_storage(lqa)  # one SDP serves the rotated NLP and the rotated QP
-    nl = OCPSolver(prob, N, s, ss, storage=storage)
-    lqs = LQOCPSolver(lqa, N, s, solver, storage=storage)
-    keys = QUANTITIES + ("mu",)
+    excluded, V = {}, None
+    if s is Scheme.TERMINAL_EQUALITY:
+        D, excluded = reachable_directions(lqa, N, D)
+        V = unobservable_subspace(lqa.A, lqa.B)
+    lqs = LQOCPSolver(lqa, N, s, solver)  # raises SolverError when the LQ-OCP is not convex
+    nl = OCPSolver(prob, N, s, ss, storage=storage_for(lqa, psd=True))
+    proj = np.eye(prob.nx) - V @ V.T if V is not None and V.shape[1] else None
+    keys = QUANTITIES + ("mu",) + (("lam_raw",) if proj is not None else ())
     errors = {k: np.full(radii.size, np.nan) for k in keys}
     failures, samples = [], []
     for i, r in enumerate(radii):
+        warm = None
         for d in D:
             x0 = ss.x + r * d
             if np.any(x0 < prob.x_lb) or np.any(x0 > prob.x_ub):
@@ -146,11 +162,52 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
                     failures.append({"radius": float(r), "direction": d.tolist(), "problem": name,
                                      "status": sol.status})
                 continue
-            e = {"x": np.abs(a.x - b.x).max(), "u": np.abs(a.u - b.u).max(),
-                 "lam": np.abs(a.lam - b.lam).max(), "mu": np.abs(a.mu - b.mu).max()}
+            dlam = a.lam - b.lam
+            e = {"x": np.abs(a.x - b.x).max(), "u": np.abs(a.u - b.u).max(), "lam": np.abs(dlam).max(),
+                 "mu": np.abs(a.mu - b.mu).max()}
+            if proj is not None:
+                e["lam_raw"] = e["lam"]
+                e["lam"] = np.abs(dlam @ proj.T).max()
             samples.append({"radius": float(r), "direction": d.tolist(), **{k: float(v) for k, v in e.items()}})
             for k in keys:
                 errors[k][i] = e[k] if np.isnan(errors[k][i]) else max(errors[k][i], e[k])
     order = {k: fit_order(radii, errors[k]) for k in keys}
     return LQComparison(radii=radii, errors=errors, order=order, scheme=s, N=N, directions=D,
-                        failures=failures, samples=samples)
+                        failures=failures, samples=samples, excluded=excluded, unobservable_basis=V)
+
+
+def reachable_directions(lqa: LQApproximation, N: int, D: np.ndarray) -> tuple:
+    """Project directions onto the first-order reachable set of scheme (i).
+
+    ``x_N = x̄`` is reachable to first order in ``N`` steps from ``x̄ + r d``
+    iff ``D₀ d = 0`` (:class:`lqempc.riccati.RiccatiResult`).  Each direction
+    is projected onto that subspace; those that vanish are dropped, the rest
+    normalised and deduplicated, and the basis vectors of the subspace added
+    with both signs.
+
+    Returns
+    -------
+    directions : ndarray
+    excluded : dict
+        ``{"count", "of", "reason", "subspace_dim"}``.
+    """
+    rr = riccati_recursion(lqa, N, Scheme.TERMINAL_EQUALITY)
+    Z = rr.reachable_basis()
+    if Z.shape[1] == lqa.nx:
+        return D, {"count": 0, "of": len(D), "reason": "x̄ is reachable from every direction",
+                   "subspace_dim": lqa.nx}
+    kept = []
+    for d in list(D) + [z * sgn for z in Z.T for sgn in (1, -1)]:
+        p = Z @ (Z.T @ d)
+        n = np.linalg.norm(p)
+        if n < 1e-8:
+            continue
+        p = p / n
+        if all(np.abs(p - q).max() > 1e-8 for q in kept):
+            kept.append(p)
+    moved = sum(1 for d in D if np.linalg.norm(d - Z @ (Z.T @ d)) > 1e-8)
+    reason = (f"x_N = x̄ is reachable to first order in N = {N} steps only from a {Z.shape[1]}-dimensional "
+              f"subspace of initial states; {moved} of {len(D)} default directions left it and were "
+              "projected onto it (or dropped)")
+    return (np.array(kept) if kept else np.zeros((0, lqa.nx))), {
+        "count": moved, "of": len(D), "reason": reason, "subspace_dim": Z.shape[1]}

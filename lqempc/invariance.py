@@ -7,12 +7,12 @@ from typing import Optional
 
 import numpy as np
 
-from .dissipativity import quadratic_storage
+from .dissipativity import storage_for
 from .lq import linearize
 from .ocp import OCPSolver
 from .problem import EconomicOCP, Scheme, check_horizon
 from .steady_state import SteadyState, solve_steady_state
-from .systems import observable_mismatch, unobservable_subspace
+from .systems import canonical_adjoint, observable_mismatch, unobservable_subspace
 
 __all__ = ["InvarianceResult", "adjoint_invariance"]
 
@@ -47,6 +47,13 @@ class InvarianceResult:
         Numerics and prediction agree.
     success : bool
     status : str
+    lam_canonical : ndarray
+        ``λ`` with its component in the unobservable subspace replaced by
+        ``λ̄``'s (:func:`lqempc.systems.canonical_adjoint`): the solver's
+        ``λ`` in schemes (ii)/(iii), where it is unique; in scheme (i) the
+        representative that the figure shows.
+    lam0_error_canonical : float
+        ``|λ_0,can - λ̄|``.
     """
 
     u0: np.ndarray
@@ -64,6 +71,8 @@ class InvarianceResult:
     agrees: Optional[bool] = None
     success: bool = True
     status: str = ""
+    lam_canonical: Optional[np.ndarray] = None
+    lam0_error_canonical: float = float("nan")
 
     def to_dict(self) -> dict:
         return {"u0": self.u0.tolist(), "lam0": self.lam0.tolist(), "u0_error": self.u0_error,
@@ -71,7 +80,9 @@ class InvarianceResult:
                 "lam0_error_observable": self.lam0_error_observable,
                 "observable_mismatch": self.observable_mismatch,
                 "predicted_invariant": self.predicted_invariant, "agrees": self.agrees,
-                "success": self.success, "status": self.status}
+                "success": self.success, "status": self.status,
+                "lam0_canonical": None if self.lam_canonical is None else self.lam_canonical[0].tolist(),
+                "lam0_error_canonical": self.lam0_error_canonical}
 
 
 def adjoint_invariance(prob: EconomicOCP, N: int, steady_state: Optional[SteadyState] = None, *,
@@ -107,10 +118,11 @@ def adjoint_invariance(prob: EconomicOCP, N: int, steady_state: Optional[SteadyS
     lqa = linearize(prob, ss)
     V = unobservable_subspace(lqa.A, lqa.B)
     proj = np.eye(prob.nx) - V @ V.T
-    storage = quadratic_storage(lqa)
+    storage = storage_for(lqa, psd=True)
     out = {}
     for s in Scheme:
         sol = OCPSolver(prob, N, s, ss, storage=storage).solve(ss.x)
+        lam_can = canonical_adjoint(sol.lam, V, ss.lam) if s is Scheme.TERMINAL_EQUALITY else sol.lam.copy()
         u0, lam0 = sol.u[0].copy(), sol.lam[0].copy()
         u0_err = float(np.max(np.abs(u0 - ss.u)))
         lam0_err = float(np.max(np.abs(lam0 - ss.lam)))
@@ -132,5 +144,6 @@ def adjoint_invariance(prob: EconomicOCP, N: int, steady_state: Optional[SteadyS
             lam0_error_observable=float(np.max(np.abs(proj @ (lam0 - ss.lam)))),
             terminal_mismatch=delta, observable_mismatch=om, predicted_invariant=predicted,
             agrees=bool(sol.success and predicted == invariant), success=sol.success, status=sol.status,
+            lam_canonical=lam_can, lam0_error_canonical=float(np.max(np.abs(lam_can[0] - ss.lam))),
         )
     return out

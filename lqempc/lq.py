@@ -78,23 +78,36 @@ class LQApproximation:
         """``[q; r]``."""
         return np.concatenate([self.q, self.r])
 
-    def active_rows(self, tol: float = 1e-6) -> np.ndarray:
-        """Rows of ``g`` active at the expansion point: ``ḡ_j >= -tol·max(1, |z̄_j|)``.
+    def _mu_scale(self) -> float:
+        return max(1.0, float(np.max(np.abs(self.lam_bar), initial=0.0)),
+                   float(np.max(np.abs(self.w), initial=0.0)))
 
-        For a bound row ``z̄_j`` is the bounded variable's value (so the test
-        is relative to the bound's size); for rows of ``h`` the scale is 1.
+    def active_rows(self, tol: float = 1e-6) -> np.ndarray:
+        """Rows of ``g`` active at the expansion point.
+
+        Active when ``ḡ_j >= -tol·s_j`` with ``s_j = max(1, |z̄_j|)`` (``z̄_j``
+        the bounded variable's value for a bound row, so the test is relative
+        to the bound's size; 1 for rows of ``h``), or when
+        ``ḡ_j >= -100·tol·s_j`` with a multiplier above the level of inactive
+        rows (``μ̄_j >= 1e-8·max(1, ‖λ̄‖∞, ‖w‖∞)``): an interior-point solver
+        stops at a distance of order ``√tol`` from a weakly active bound.
         """
-        nx, nu = self.nx, self.nu
         zvals = np.concatenate([self.x_bar, self.x_bar, self.u_bar, self.u_bar, np.zeros(self.h_rows)])
         scale = np.maximum(1.0, np.abs(zvals))
-        return np.nonzero(np.isfinite(self.g_bar) & (self.g_bar >= -tol * scale))[0]
+        fin = np.isfinite(self.g_bar)
+        g = np.where(fin, self.g_bar, -np.inf)
+        near = g >= -tol * scale
+        weak = (g >= -100 * tol * scale) & (self.mu_bar >= 1e-8 * self._mu_scale())
+        return np.nonzero(fin & (near | weak))[0]
 
-    def strictly_complementary(self, rows=None, tol: float = 1e-8) -> bool:
-        """``μ̄_j > tol·max(1, ‖λ̄‖∞, ‖w‖∞)`` on every active row (or on ``rows``)."""
+    def strictly_complementary(self, rows=None, tol: float = 1e-4) -> bool:
+        """``μ̄_j > tol·max(1, ‖λ̄‖∞, ‖w‖∞)`` on every active row (or on ``rows``).
+
+        The default ``tol`` sits above the ``√(solver tol)`` level that an
+        interior-point solver leaves on a weakly active row.
+        """
         rows = self.active_rows() if rows is None else np.asarray(rows, int)
-        scale = max(1.0, float(np.max(np.abs(self.lam_bar), initial=0.0)),
-                    float(np.max(np.abs(self.w), initial=0.0)))
-        return bool(np.all(self.mu_bar[rows] > tol * scale))
+        return bool(np.all(self.mu_bar[rows] > tol * self._mu_scale()))
 
     def terminal_cost(self, scheme: "Scheme | str") -> tuple[np.ndarray, np.ndarray]:
         """``(P_N, p_N) = (V_f,xx, V_f,x)`` of a scheme: zero, or ``(0, λ̄)`` for (iii)."""

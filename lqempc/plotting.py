@@ -88,38 +88,66 @@ def plot_lq_trajectories(nl, lq, x_bar=None, u_bar=None, lam_bar=None, title: st
     return fig
 
 
-def plot_adjoints(results: dict, lam_bar, u_bar, note: str = ""):
+#: one look per scheme, so that coinciding curves stay visible
+SCHEME_STYLE = {"i": dict(color="C0", marker="o", ls="-", ms=6, mfc="none", lw=2.2),
+                "ii": dict(color="C1", marker="s", ls="--", ms=4, lw=1.4),
+                "iii": dict(color="C2", marker="^", ls=":", ms=4, lw=1.4)}
+
+
+def plot_adjoints(results: dict, lam_bar, u_bar, note: str = "", *, raw: bool = False,
+                  x_names=None, u_names=None):
     """λ_k and u_k of the three schemes started at ``x̄``, with ``λ̄`` and ``ū`` drawn in.
 
     Parameters
     ----------
     results : dict
-        ``scheme → OCPSolution`` (solved from ``x̂ = x̄``).
+        ``scheme → InvarianceResult`` (or anything with ``.lam`` and ``.u``),
+        solved from ``x̂ = x̄``.  Where a result has ``lam_canonical`` that is
+        drawn: for scheme (i) the representative of ``λ`` modulo the
+        unobservable subspace that agrees with ``λ̄`` there.
+    raw : bool
+        Also draw scheme (i)'s raw solver adjoint (thin, grey).
+    x_names, u_names : list of str, optional
+        Labels of the state components (of ``λ``) and inputs.
     """
     plt = _plt()
-    nx = len(lam_bar)
-    fig, axs = plt.subplots(1, nx + 1, figsize=(4 * (nx + 1), 3.4))
-    colors = {"i": "C0", "ii": "C1", "iii": "C2"}
-    for s, sol in results.items():
-        key = str(s)
-        k = np.arange(sol.lam.shape[0])
+    nx, nu = len(lam_bar), len(u_bar)
+    x_names = x_names or [f"x[{i}]" for i in range(nx)]
+    u_names = u_names or [f"u[{i}]" for i in range(nu)]
+    fig, axs = plt.subplots(1, nx + nu, figsize=(3.9 * (nx + nu), 3.6), squeeze=False)
+    axs = axs[0]
+    for s, res in results.items():
+        key = str(getattr(s, "value", s))
+        st = SCHEME_STYLE.get(key, {})
+        lam = getattr(res, "lam_canonical", None)
+        lam = res.lam if lam is None else lam
+        label = f"scheme ({key})" + (" canonical λ" if key == "i" and lam is not res.lam else "")
+        k = np.arange(lam.shape[0])
         for i in range(nx):
-            axs[i].plot(k, sol.lam[:, i], "o-", ms=3, color=colors.get(key), label=f"scheme ({key})")
-        axs[nx].step(k, np.append(sol.u[:, 0], sol.u[-1, 0]), where="post", color=colors.get(key),
-                     label=f"scheme ({key})")
+            axs[i].plot(k, lam[:, i], label=label, **st)
+            if raw and key == "i" and lam is not res.lam:
+                axs[i].plot(k, res.lam[:, i], color="0.6", lw=0.8, label="scheme (i) raw λ")
+        ku = np.arange(res.u.shape[0])  # u_k for k = 0..N-1 only
+        for j in range(nu):
+            axs[nx + j].plot(ku, res.u[:, j], label=f"scheme ({key})", **st)
     for i in range(nx):
-        axs[i].axhline(lam_bar[i], color="k", ls=":", label=rf"$\bar\lambda_{{{i + 1}}}$")
-        axs[i].set_ylabel(rf"$\lambda_{{k,{i + 1}}}$")
-    axs[nx].axhline(u_bar[0], color="k", ls=":", label=r"$\bar u$")
-    axs[nx].set_ylabel(r"$u_k$")
+        axs[i].axhline(lam_bar[i], color="k", lw=0.9, ls=(0, (1, 2)), label=r"$\bar\lambda$")
+        axs[i].set_ylabel(f"λ_k component of {x_names[i]}")
+    for j in range(nu):
+        axs[nx + j].axhline(u_bar[j], color="k", lw=0.9, ls=(0, (1, 2)), label=r"$\bar u$")
+        axs[nx + j].set_ylabel(f"{u_names[j]} (u_k)")
+    from matplotlib.ticker import MaxNLocator
+
     for ax in axs:
         ax.set_xlabel("k")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+    axs[0].legend(fontsize=7, loc="best")
+    axs[nx].legend(fontsize=7, loc="best")
     fig.suptitle(r"Open-loop solutions from $\hat x = \bar x$: adjoints and inputs")
     if note:
-        fig.text(0.5, 0.005, note, ha="center", va="bottom", fontsize=8)
-    fig.tight_layout(rect=(0, 0.05 if note else 0, 1, 1))
+        fig.text(0.5, 0.005, note, ha="center", va="bottom", fontsize=8, wrap=True)
+    fig.tight_layout(rect=(0, 0.07 if note else 0, 1, 1))
     return fig
 
 

@@ -122,7 +122,7 @@ def run_study(prob: EconomicOCP, out: "str | Path", settings: Optional[StudySett
     from . import plotting
     from .assumptions import check_assumptions
     from .compare import compare_lq_nl
-    from .dissipativity import quadratic_storage
+    from .dissipativity import storage_for
     from .horizon import min_time_map
     from .invariance import adjoint_invariance
     from .lq import linearize
@@ -241,15 +241,17 @@ def run_study(prob: EconomicOCP, out: "str | Path", settings: Optional[StudySett
                                           paper=(7.6e-2, 0.29) if paper else None)
         fig.savefig(out / "fig1_right.png", dpi=110); plt.close(fig); figs["fig1_right"] = "fig1_right.png"
         V = report["adjoint_observable"].data.get("unobservable_basis", [])
-        note = ("scheme (i): λ is unique only modulo the unobservable direction "
-                f"{np.round(np.asarray(V), 3).tolist()} of (Aᵀ, Bᵀ); Ipopt returns one of many") if len(V) else ""
-        fig = plotting.plot_adjoints({s.value: r for s, r in inv.items()}, ss.lam, ss.u, note=note)
+        note = ("scheme (i): λ is unique only modulo the unobservable subspace of (Aᵀ, Bᵀ), spanned by "
+                f"{', '.join(str(np.round(v, 3).tolist()) for v in np.asarray(V))}; shown is the representative "
+                "whose component there equals λ̄'s") if len(V) else ""
+        fig = plotting.plot_adjoints({s.value: r for s, r in inv.items()}, ss.lam, ss.u, note=note,
+                                     x_names=getattr(prob, "x_names", None), u_names=getattr(prob, "u_names", None))
         fig.savefig(out / "adjoints.png", dpi=100); plt.close(fig); figs["adjoints"] = "adjoints.png"
         fig = plotting.plot_lq_errors([cmps[Scheme.LINEAR_PENALTY], cmps[Scheme.FREE]])
         fig.savefig(out / "lq_errors.png", dpi=110); plt.close(fig); figs["lq_errors"] = "lq_errors.png"
         x_tr = np.clip(ss.x + 0.15 * (span if finite_box else 1.0) * np.array([1.0] + [-1.0] * (prob.nx - 1)),
                        prob.x_lb, prob.x_ub)
-        storage = quadratic_storage(lqa)
+        storage = storage_for(lqa)
         nl = OCPSolver(prob, st.N, "iii", ss, storage=storage).solve(x_tr)
         lqs = LQOCPSolver(lqa, st.N, "iii", "clarabel", storage=storage).solve(x_tr)
         fig = plotting.plot_lq_trajectories(nl, lqs, ss.x, ss.u, ss.lam,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pbh_modes", "unobservable_subspace", "observable_mismatch"]
+__all__ = ["pbh_modes", "unobservable_subspace", "observable_mismatch", "canonical_adjoint"]
 
 
 def pbh_modes(A: np.ndarray, B: np.ndarray, rtol: float = 1e-8) -> list[dict]:
@@ -97,3 +97,19 @@ def _null(M: np.ndarray, rtol: float) -> np.ndarray:
     scale = max(1.0, sv.max() if sv.size else 0.0)
     rank = int((sv > rtol * scale).sum())
     return vt[rank:].T
+
+
+def canonical_adjoint(lam: np.ndarray, V: np.ndarray, lam_bar: np.ndarray) -> np.ndarray:
+    """The representative of ``λ`` modulo ``span V`` whose component in ``span V`` is ``λ̄``'s.
+
+    ``λ_can = (I - VVᵀ)λ + VVᵀλ̄`` for every row of ``lam`` (``V`` orthonormal
+    columns, e.g. :func:`unobservable_subspace`).  Scheme (i)'s adjoint is
+    unique only modulo the unobservable subspace of ``(Aᵀ, Bᵀ)``; this picks
+    the one that agrees with the steady state there.
+    """
+    lam = np.asarray(lam, float)
+    V = np.asarray(V, float).reshape(lam.shape[-1], -1)
+    if V.shape[1] == 0:
+        return lam.copy()
+    Pv = V @ V.T
+    return lam - (lam - np.asarray(lam_bar, float)) @ Pv.T

@@ -8,8 +8,9 @@ from lqempc.assumptions import check_assumptions
 from lqempc.systems import observable_mismatch, pbh_modes, unobservable_subspace
 
 NAMES = ["multiplier_unique", "steady_state_interior", "controllable", "stabilizable",
-         "adjoint_observable", "local_strict_dissipativity", "sampled_strict_dissipativity",
-         "lq_receding_horizon_stabilizing", "lq_nl_second_order"]
+         "strict_complementarity", "adjoint_observable", "local_strict_dissipativity",
+         "sampled_strict_dissipativity", "lq_ocp_convex", "lq_receding_horizon_stabilizing",
+         "lq_nl_second_order"]
 
 
 # --- closed-form system theory --------------------------------------------------------
@@ -84,6 +85,61 @@ def test_reactor_verdicts(cstr_report):
     assert r["sampled_strict_dissipativity"].holds
     assert r["lq_receding_horizon_stabilizing"].holds
     assert r["lq_nl_second_order"].holds
+    assert r["lq_ocp_convex"].holds
+    per = r["lq_receding_horizon_stabilizing"].data["per_scheme"]
+    assert per["iii"]["stabilizing"] and per["ii"]["stabilizing"]
+    assert not per["i"]["feasible"] and "1-dimensional subspace" in per["i"]["reason"]
+    # scheme (i) compared where it is defined: on the line x_A + x_B = 1, λ modulo [1, 1]
+    so = r["lq_nl_second_order"].data["per_scheme"]
+    assert so["i"]["defined"] and so["i"]["failures"] == 0 and so["i"]["excluded"]["count"] > 0
+    assert all(so["i"]["order"][k] >= 1.8 for k in ("x", "u", "lam")), so["i"]["order"]
+    assert all(so["iii"]["order"][k] >= 1.8 for k in ("x", "u", "lam"))
+
+
+def test_indefinite_storage_report():
+    """Dissipative with an indefinite storage: (i) convex at every N, (ii)/(iii) at none;
+    the second-order check is done for (i) and declared undefined, with the reason, for the others."""
+    prob = lq.models.indefinite_storage()
+    r = check_assumptions(prob, N=6)
+    assert r["local_strict_dissipativity"].holds is True
+    conv = r["lq_ocp_convex"]
+    assert conv.holds is False
+    assert conv.data["per_scheme"]["i"]["strictly_convex"] == list(range(1, 7))
+    assert conv.data["per_scheme"]["ii"]["strictly_convex"] == []
+    rh = r["lq_receding_horizon_stabilizing"].data["per_scheme"]
+    assert rh["i"]["stabilizing"] and not rh["ii"]["stabilizing"]
+    assert "not strictly convex" in rh["ii"]["reason"]
+    so = r["lq_nl_second_order"].data["per_scheme"]
+    assert so["i"]["defined"] and so["i"]["holds"] is True  # the model is LQ: exact
+    assert not so["ii"]["defined"] and "not convex (reduced Hessian eigenvalue" in so["ii"]["reason"]
+    assert r["lq_nl_second_order"].holds is None  # scheme (iii) is not defined
+
+
+def test_critical_cone_dissipativity():
+    """W = diag(2, 2, -1) is indefinite for every storage, but positive definite on the
+    critical cone Δu_2 = 0 of the strictly active bound u_2 <= 1 (μ̄ = 2)."""
+    prob = lq.models.active_indefinite()
+    r = check_assumptions(prob, N=5, compare=False)
+    assert r["steady_state_interior"].holds is False
+    sc = r["strict_complementarity"]
+    assert sc.holds is True and "u[1] <= ub (μ̄ = 2)" in sc.detail
+    c = r["local_strict_dissipativity"]
+    assert c.holds is True and "critical cone" in c.detail and "u[1] <= ub" in c.detail
+    assert c.data["active_names"] == ["u[1] <= ub"]
+    assert c.data["margin"] > 0.5
+    ss = lq.solve_steady_state(prob)
+    full = lq.quadratic_storage(lq.linearize(prob, ss), psd=False)
+    assert full.margin < 0  # on all of R^3 no storage works
+
+
+def test_weakly_active_is_inconclusive():
+    """ℓ = (x - 2)² + u², u <= 0.8 with the unconstrained optimum u = 0.8 on the bound:
+    active with μ̄ = 0, so the critical cone is not a subspace."""
+    prob = lq.models.bound_active(0.8)
+    r = check_assumptions(prob, N=5, compare=False)
+    assert r["strict_complementarity"].holds is False
+    assert r["local_strict_dissipativity"].holds is None
+    assert "strict complementarity" in r["local_strict_dissipativity"].detail
 
 
 def test_steady_state_on_bound():

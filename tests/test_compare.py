@@ -27,10 +27,23 @@ def test_scheme_ii_error_does_not_vanish(cstr, cstr_ss):
     assert c.order["u"] < 0.5 and c.errors["u"][-1] > 1e-2
 
 
-def test_scheme_i_failures_reported(cstr, cstr_ss):
+def test_scheme_i_sampled_where_defined(cstr, cstr_ss):
+    """Only the line x_A + x_B = 1 reaches x̄: default directions are projected onto
+    (1, -1)/√2, and every remaining sample solves."""
     c = lq.compare_lq_nl(cstr, 10, "i", steady_state=cstr_ss, radii=[1e-2, 1e-3])
-    assert c.failures and all(f["status"] for f in c.failures)
-    assert np.all(np.isfinite(c.errors["x"]))  # the direction (1, -1)/√2 stays feasible
+    assert not c.failures and c.excluded["subspace_dim"] == 1 and c.excluded["count"] == 6
+    np.testing.assert_allclose(np.abs(c.directions), 2 ** -0.5, atol=1e-12)
+    assert np.all(np.isfinite(c.errors["x"]))
+    # the raw λ error is dominated by the non-unique component along [1, 1]
+    assert np.all(c.errors["lam_raw"] > 1e3 * c.errors["lam"])
+
+
+def test_scheme_i_unreachable_direction_projected(cstr, cstr_ss):
+    """Explicit directions are kept when they are reachable; the projection drops
+    the part off the line, so (1, 0) becomes (1, -1)/√2 and nothing fails."""
+    c = lq.compare_lq_nl(cstr, 10, "i", steady_state=cstr_ss, radii=[1e-2],
+                         directions=np.array([[1.0, 1.0]]))
+    assert c.excluded["count"] == 1 and len(c.directions) == 2  # only ±(1, -1)/√2 remain
 
 
 def test_lq_model_errors_vanish(lqex, lqex_ss):
