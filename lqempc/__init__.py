@@ -16,7 +16,11 @@ from .steady_state import SteadyState, solve_steady_state
 from .lq import LQApproximation, linearize, lq_model
 from .ocp import OCPSolution, OCPSolver, shift_solution, solve_ocp
 from .structure import euler_lagrange_residuals
-from .dissipativity import QuadraticStorage, quadratic_storage
+from .dissipativity import QuadraticStorage, quadratic_storage, storage_for
+from .riccati import RiccatiResult, riccati_recursion
+from .convexity import Convexity, lq_ocp_convexity
+from .convexify import Convexification, convexify
+from .systems import canonical_adjoint
 from .qp import LQOCPSolver, solve_lq_ocp
 from .compare import LQComparison, compare_lq_nl
 from .assumptions import AssumptionReport, Check, check_assumptions
@@ -40,5 +44,7 @@ __all__ = [
     "compare_lq_nl", "plotting", "AssumptionReport", "Check", "check_assumptions",
     "InvarianceResult", "adjoint_invariance", "MultiplierEstimate", "estimate_multiplier",
     "ClosedLoop", "simulate_closed_loop", "MinTimeResult", "MinTimeSolver", "min_time_horizon",
-    "HorizonStudy", "grid_states", "sobol_states", "stabilizing_horizon",
+    "HorizonStudy", "grid_states", "sobol_states", "stabilizing_horizon", "storage_for",
+    "RiccatiResult", "riccati_recursion", "Convexity", "lq_ocp_convexity", "Convexification", "convexify",
+    "canonical_adjoint",
 ]

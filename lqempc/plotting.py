@@ -24,37 +24,47 @@ def _plt():
     return plt
 
 
-def plot_lq_errors(comparisons, ax=None):
+def plot_lq_errors(comparisons, ax=None, left_out: "dict | None" = None):
     """Error against radius on log-log axes with a reference slope 2.
 
     Parameters
     ----------
     comparisons : LQComparison or sequence of them
-        One panel line per quantity and comparison.
+        One line per quantity and comparison; each scheme has its own line
+        style, each quantity its own marker.
+    left_out : dict, optional
+        ``scheme → reason`` for schemes not compared; said in the figure.
     """
     plt = _plt()
     comps = comparisons if isinstance(comparisons, (list, tuple)) else [comparisons]
     if ax is None:
-        fig, ax = plt.subplots(figsize=(6, 4.2))
+        fig, ax = plt.subplots(figsize=(8.2, 4.4))
     else:
         fig = ax.figure
     markers = {"x": "o", "u": "s", "lam": "^"}
-    styles = ["-", "--", ":"]
-    for ci, c in enumerate(comps):
+    for c in comps:
+        key = str(c.scheme)
+        st = SCHEME_STYLE.get(key, {})
         for k, m in markers.items():
             e = np.asarray(c.errors[k])
             ok = np.isfinite(e) & (e > 0)
             if ok.any():
-                ax.loglog(c.radii[ok], e[ok], styles[ci % 3], marker=m, ms=4,
-                          label=f"({c.scheme}) {_LABELS[k]}, slope {c.order[k]:.2f}")
-    r = comps[0].radii
-    ref = (r / r[0]) ** 2
-    ax.loglog(r, ref * 1e-3, "k-", lw=0.8, alpha=0.6, label=r"reference slope 2")
+                lab = _LABELS[k] + (" mod V" if k == "lam" and c.unobservable_basis is not None
+                                    and c.unobservable_basis.shape[1] else "")
+                ax.loglog(c.radii[ok], e[ok], ls=st.get("ls", "-"), color=None, marker=m, ms=4,
+                          label=f"({key}) {lab}, slope {c.order[k]:.2f}")
+    if comps:
+        r = comps[0].radii
+        ref = (r / r[0]) ** 2
+        ax.loglog(r, ref * 1e-3, "k-", lw=0.8, alpha=0.6, label=r"reference slope 2")
+        ax.set_title(f"LQ-OCP vs nonlinear OCP, N = {comps[0].N}")
     ax.set_xlabel(r"$\|\hat x - \bar x\|$")
     ax.set_ylabel("max-norm error over the horizon")
-    ax.set_title(f"LQ-OCP vs nonlinear OCP, N = {comps[0].N}")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    if left_out:
+        ax.text(1.02, 0.0, "\n".join(f"({k}) left out: {v}" for k, v in left_out.items()),
+                transform=ax.transAxes, fontsize=6.5, va="bottom", wrap=True)
     fig.tight_layout()
     return fig
 

@@ -20,6 +20,7 @@ from typing import Optional
 import numpy as np
 
 from .jsonable import jsonable
+from .exceptions import SolverError
 from .problem import EconomicOCP, Scheme
 
 __all__ = ["StudySettings", "run_study", "reproduce", "PAPER", "versions"]
@@ -160,11 +161,20 @@ def run_study(prob: EconomicOCP, out: "str | Path", settings: Optional[StudySett
         finite_box = bool(np.all(np.isfinite(span)))
         r0 = 0.1 * (float(span.min()) if finite_box else 1.0)
         radii = np.geomspace(r0, r0 / 100, st.radii)
-        cmps = {s: compare_lq_nl(prob, st.N, s, steady_state=ss, radii=radii, lqa=lqa) for s in Scheme}
+        cmps, left_out = {}, {}
+        for s in Scheme:
+            try:
+                cmps[s] = compare_lq_nl(prob, st.N, s, steady_state=ss, radii=radii, lqa=lqa)
+            except SolverError as exc:  # the LQ-OCP of this scheme and N is not convex
+                left_out[s.value] = str(exc)
         rep["lq_vs_nl"] = {s.value: {"order": {k: (None if not np.isfinite(c.order[k]) else c.order[k])
                                                for k in ("x", "u", "lam")},
                                      "errors": c.to_dict()["errors"], "radii": c.radii.tolist(),
-                                     "failures": len(c.failures)} for s, c in cmps.items()}
+                                     "failures": len(c.failures), "excluded": c.excluded,
+                                     "max_error": max((float(np.nanmax(c.errors[k])) for k in ("x", "u", "lam")
+                                                       if np.isfinite(c.errors[k]).any()), default=None)}
+                           for s, c in cmps.items()}
+        rep["lq_vs_nl"].update({k: {"not_computed": v} for k, v in left_out.items()})
         stages.done("LQ vs NL")
 
         inv = adjoint_invariance(prob, st.N, steady_state=ss)
@@ -247,16 +257,18 @@ def run_study(prob: EconomicOCP, out: "str | Path", settings: Optional[StudySett
         fig = plotting.plot_adjoints({s.value: r for s, r in inv.items()}, ss.lam, ss.u, note=note,
                                      x_names=getattr(prob, "x_names", None), u_names=getattr(prob, "u_names", None))
         fig.savefig(out / "adjoints.png", dpi=100); plt.close(fig); figs["adjoints"] = "adjoints.png"
-        fig = plotting.plot_lq_errors([cmps[Scheme.LINEAR_PENALTY], cmps[Scheme.FREE]])
+        fig = plotting.plot_lq_errors([cmps[s] for s in Scheme if s in cmps],
+                                      left_out={k: v.split(":")[0] for k, v in left_out.items()})
         fig.savefig(out / "lq_errors.png", dpi=110); plt.close(fig); figs["lq_errors"] = "lq_errors.png"
         x_tr = np.clip(ss.x + 0.15 * (span if finite_box else 1.0) * np.array([1.0] + [-1.0] * (prob.nx - 1)),
                        prob.x_lb, prob.x_ub)
-        storage = storage_for(lqa)
-        nl = OCPSolver(prob, st.N, "iii", ss, storage=storage).solve(x_tr)
-        lqs = LQOCPSolver(lqa, st.N, "iii", "clarabel", storage=storage).solve(x_tr)
-        fig = plotting.plot_lq_trajectories(nl, lqs, ss.x, ss.u, ss.lam,
-                                            title=rf"scheme (iii), N = {st.N}, $\hat x$ = {np.round(x_tr, 3).tolist()}")
-        fig.savefig(out / "lq_trajectories.png", dpi=100); plt.close(fig); figs["lq_trajectories"] = "lq_trajectories.png"
+        if "iii" not in left_out:
+            nl = OCPSolver(prob, st.N, "iii", ss, storage=storage_for(lqa)).solve(x_tr)
+            lqs = LQOCPSolver(lqa, st.N, "iii", "clarabel").solve(x_tr)
+            fig = plotting.plot_lq_trajectories(nl, lqs, ss.x, ss.u, ss.lam,
+                                                title=rf"scheme (iii), N = {st.N}, $\hat x$ = {np.round(x_tr, 3).tolist()}")
+            fig.savefig(out / "lq_trajectories.png", dpi=100); plt.close(fig)
+            figs["lq_trajectories"] = "lq_trajectories.png"
         rep["figures"] = figs
         stages.done("figures")
     finally:
@@ -317,12 +329,36 @@ def render_markdown(rep: dict, paper: bool) -> str:
     sym = {True: "yes", False: "**no**", None: "?"}
     for k, c in rep["assumptions"].items():
         L.append(f"| {k} | {c['assumption']} | {sym[c['holds']]} | {c['detail']} |")
+    L += ["", "What the checks mean: `multiplier_unique` — LICQ at the SOP optimum, so λ̄ is unique; "
+          "`steady_state_interior` — no constraint active at (x̄, ū); `controllable`/`stabilizable` — PBH test "
+          "of (A, B); `strict_complementarity` — every constraint active at (x̄, ū) has μ̄ > 0, so its critical "
+          "cone is a subspace; `adjoint_observable` — (Aᵀ, Bᵀ) observable, so λ is unique and a terminal "
+          "mismatch of λ moves u₀; `local_strict_dissipativity` — a symmetric quadratic storage makes the "
+          "rotated Hessian W̃(P) positive definite (on the critical cone of the active rows when there are any); "
+          "`sampled_strict_dissipativity` — the dissipation inequality on sampled points of Z; `lq_ocp_convex` — "
+          "the exact test: the LQ-OCP's Hessian is positive definite on its equality set (Riccati pivots), per "
+          "scheme and horizon; `lq_receding_horizon_stabilizing` — per scheme: feasible, strictly convex and "
+          "closed-loop spectral radius < 1; `lq_nl_second_order` — per scheme where the LQ-OCP is convex: LQ and "
+          "nonlinear solutions differ by O(|x̂ − x̄|²) (scheme (i) on its reachable set, λ modulo the "
+          "unobservable subspace).", ""]
     L += ["", "## LQ versus nonlinear OCP (Assumption 3(iii))", "",
           "| scheme | order x | order u | order λ | failed solves |", "|---|---|---|---|---|"]
     for s, d in rep["lq_vs_nl"].items():
+        if "not_computed" in d:
+            L.append(f"| ({s}) | not computed: {d['not_computed']} | | | |")
+            continue
         o = d["order"]
+        if all(v is None for v in o.values()) and d.get("max_error") is not None and d["max_error"] < 1e-8:
+            L.append(f"| ({s}) | exact (largest error {d['max_error']:.1e}: the LQ-OCP is the model) | | | "
+                     f"{d['failures']} |")
+            continue
         L.append(f"| ({s}) | {_f(o['x'], '.2f')} | {_f(o['u'], '.2f')} | {_f(o['lam'], '.2f')} | {d['failures']} |")
-    L += ["", "![LQ vs nonlinear errors](lq_errors.png)", "", "![LQ and nonlinear trajectories](lq_trajectories.png)", ""]
+    ex_i = rep["lq_vs_nl"].get("i", {}).get("excluded") or {}
+    if ex_i.get("count"):
+        L += ["", f"Scheme (i): {ex_i['reason']}; λ is compared modulo the unobservable subspace of (Aᵀ, Bᵀ)."]
+    L += ["", "![LQ vs nonlinear errors](lq_errors.png)", ""]
+    if "lq_trajectories" in rep.get("figures", {}):
+        L += ["![LQ and nonlinear trajectories](lq_trajectories.png)", ""]
     L += ["## Invariance of x̄ and the adjoint", "",
           "| scheme | u₀ | λ₀ | invariant | \\|λ₀ − λ̄\\| | observable part | LQ prediction | agree |",
           "|---|---|---|---|---|---|---|---|"]
