@@ -159,3 +159,20 @@ def test_infeasible_lq_is_status(cstr_lq):
         assert not sol.success and "failed" in sol.message
         with pytest.raises(lq.SolverError):
             lq.solve_lq_ocp(cstr_lq, [0.3, 0.3], 10, "i", solver=s, raise_on_failure=True)
+
+
+@pytest.mark.parametrize("scheme", ["i", "ii", "iii"])
+@pytest.mark.parametrize("N", [2, 12])
+def test_riccati_feedback_equals_dense_kkt(lqex, lqex_ss, scheme, N):
+    """u_0 is affine in x̂: the Riccati gain K and offset k reproduce dense KKT solves."""
+    from lqempc.qp import lq_feedback
+
+    lqa = lq.linearize(lqex, lqex_ss)
+    fb = lq_feedback(lqa, N, scheme)
+    assert fb["convex"] and fb["feasible"]
+    _, U0, _ = direct_kkt(lqa, lqa.x_bar, N, scheme)
+    np.testing.assert_allclose(U0[0] - lqa.u_bar, fb["k"], atol=1e-9)
+    for i in range(lqa.nx):
+        d = np.eye(lqa.nx)[i]
+        _, U, _ = direct_kkt(lqa, lqa.x_bar + d, N, scheme)
+        np.testing.assert_allclose(U[0] - U0[0], fb["K"] @ d, atol=1e-9)
