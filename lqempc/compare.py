@@ -149,7 +149,6 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
     errors = {k: np.full(radii.size, np.nan) for k in keys}
     failures, samples = [], []
     for i, r in enumerate(radii):
-        warm = None
         for d in D:
             x0 = ss.x + r * d
             if np.any(x0 < prob.x_lb) or np.any(x0 > prob.x_ub):

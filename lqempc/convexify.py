@@ -180,7 +180,7 @@ def convexify(lqa: LQApproximation, N: int, scheme: Scheme,
         reformulation applies; the message names the scheme, ``N`` and the
         smallest reduced-Hessian eigenvalue.
     """
-    conv = lq_ocp_convexity(lqa, N, scheme)
+    conv = lq_ocp_convexity(lqa, N, scheme, eigenvalue=False)  # the evidence only when it is needed
     zero = np.zeros((lqa.nx, lqa.nx))
     st = _rotation(lqa, scheme, storage)
     if st is not None:
@@ -191,6 +191,7 @@ def convexify(lqa: LQApproximation, N: int, scheme: Scheme,
         if rho is not None:
             return Convexification("augmented-lagrangian", zero, rho, 0.0, 0.0, (), conv, None,
                                    f"no convexifying storage; augmented Lagrangian with ρ = {rho:.3g}")
+    conv = lq_ocp_convexity(lqa, N, scheme)
     cc = _critical_cone(lqa, N, scheme)
     if cc is not None:
         st, f, rho0 = cc

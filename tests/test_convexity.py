@@ -132,7 +132,8 @@ def test_augmented_lagrangian_when_no_storage_exists(solver):
     s = LQOCPSolver(lqa, 2, "i", solver)
     assert s.convexification.kind == "augmented-lagrangian"
     # unit feasible direction (x_1, u_0, u_1) = (1, 1, -1)/√3: Hessian value (2 - 0.6 - 0.6)/3
-    assert s.convexification.convexity.min_eigenvalue == pytest.approx(0.8 / 3, rel=1e-8)
+    assert s.convexification.convexity.strictly_convex
+    assert lq_ocp_convexity(lqa, 2, "i").min_eigenvalue == pytest.approx(0.8 / 3, rel=1e-8)
     x0 = np.array([0.7])
     sol = s.solve(x0)
     assert sol.success
