@@ -263,9 +263,14 @@ def check_lq_convex(lqa, N: int) -> Check:
         return "N = " + ", ".join(map(str, c))
 
     desc = "; ".join(f"({k}) {span(d)} ({d['evidence']} at N = {N})" for k, d in per.items())
+    act = lqa.active_rows(ACTIVE_TOL)
+    extra = ""
+    if not ok and act.size and lqa.strictly_complementary(act):
+        extra = (" Constraints are active at (x̄, ū) with strict complementarity: near x̄ the LQ-OCP is "
+                 "solved exactly on the critical cone of those rows (see local_strict_dissipativity).")
     return Check("lq_ocp_convex", bool(ok),
                  f"the LQ-OCP is strictly convex on its feasible set (reduced Hessian ≻ 0, exact test) for: "
-                 f"{desc}; horizons 1..{N} tested.", {"per_scheme": per, "N": N}, "(3(ii))")
+                 f"{desc}; horizons 1..{N} tested.{extra}", {"per_scheme": per, "N": N}, "(3(ii))")
 
 
 def check_lq_rh(lqa, N: int) -> Check:
@@ -274,9 +279,17 @@ def check_lq_rh(lqa, N: int) -> Check:
         fb = lq_feedback(lqa, N, s)
         per[s.value] = {k: fb[k] for k in ("spectral_radius", "reduced_hessian_min_eig", "convex", "feasible",
                                            "stabilizing", "K", "k", "fixed_point", "reason")}
-    desc = "; ".join(f"({k}) {'yes' if v['stabilizing'] else 'no'}: {v['reason']}" for k, v in per.items())
-    holds = any(v["stabilizing"] for v in per.values())
-    return Check("lq_receding_horizon_stabilizing", bool(holds),
+    act = lqa.active_rows(ACTIVE_TOL)
+    if act.size:  # the feedback ignores inequalities, which are active at (x̄, ū)
+        for v in per.values():
+            v["stabilizing"] = None
+            v["reason"] = ("not decided: constraints are active at (x̄, ū), and the feedback of the LQ-OCP "
+                           "without inequalities does not describe it near x̄ (" + v["reason"] + ")")
+    word = {True: "yes", False: "no", None: "?"}
+    desc = "; ".join(f"({k}) {word[v['stabilizing']]}: {v['reason']}" for k, v in per.items())
+    vals = [v["stabilizing"] for v in per.values()]
+    holds = True if any(vals) else (None if None in vals else False)
+    return Check("lq_receding_horizon_stabilizing", holds,
                  f"N = {N}, LQ-OCP receding-horizon feedback stabilizes (A, B) per scheme — {desc}.",
                  {"per_scheme": per, "N": N}, "3(ii)")
 

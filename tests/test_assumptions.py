@@ -214,3 +214,11 @@ def test_multiplier_estimate_converges(cstr, cstr_ss):
     # the error that remains lies along the unobservable direction [1, 1]
     d = est.lam[-1] - cstr_ss.lam
     assert abs(d[0] - d[1]) < 1e-3 * abs(d[0]) + 1e-6
+
+
+def test_receding_horizon_undecided_with_active_constraints():
+    """The LQ feedback without inequalities says nothing when bounds are active at (x̄, ū)."""
+    r = check_assumptions(lq.models.active_indefinite(), N=5, compare=False)
+    c = r["lq_receding_horizon_stabilizing"]
+    assert c.holds is None and "constraints are active" in c.detail
+    assert "critical cone" in r["lq_ocp_convex"].detail
