@@ -12,6 +12,26 @@ from typing import Optional, Sequence
 __all__ = ["main", "build_parser", "load_factory"]
 
 
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def _workers(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer (0: all cores), got {v}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -25,17 +45,17 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="reproduce the paper's study of its reactor (Table 1, Figure 1, ...)")
     r.add_argument("--out", default="lqempc-report", help="output directory (default: lqempc-report)")
     r.add_argument("--quick", action="store_true", help="coarser grids and fewer horizons")
-    r.add_argument("--workers", type=int, default=0, help="worker processes (default: all cores)")
+    r.add_argument("--workers", type=_workers, default=0, help="worker processes (default: all cores)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     a = sub.add_parser("analyze", help="the same study for your model: MODULE:FACTORY returning an EconomicOCP "
                                        "(this imports and runs your code)")
     a.add_argument("factory", metavar="MODULE:FACTORY",
                    help="an importable module (installed or on PYTHONPATH) or a file path like "
                         "models.py, and a function returning an lqempc.EconomicOCP")
-    a.add_argument("--N", type=int, default=10, help="horizon of the assumption checks (default 10)")
+    a.add_argument("--N", type=_positive_int, default=10, help="horizon of the assumption checks (default 10)")
     a.add_argument("--out", default="lqempc-analysis", help="output directory (default: lqempc-analysis)")
     a.add_argument("--quick", action="store_true")
-    a.add_argument("--workers", type=int, default=0)
+    a.add_argument("--workers", type=_workers, default=0, help="worker processes (default: all cores)")
     a.add_argument("--quiet", action="store_true")
     ss = sub.add_parser("steady-state", help="solve the steady-state problem of a built-in model")
     ss.add_argument("--model", default="cstr", help="built-in model name (default: cstr)")
@@ -79,8 +99,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
-        parser.print_help()
-        return 0
+        parser.print_help(sys.stderr)
+        return 2
     if args.command == "reproduce":
         from .reproduce import reproduce, table1_markdown
 

@@ -86,8 +86,9 @@ def _bounds(bounds: object, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
         lb, ub = bounds  # type: ignore[misc]
     except (TypeError, ValueError) as exc:
         raise ModelError(f"{what} must be a pair (lb, ub), got {bounds!r}") from exc
-    lb = _as_vector(lb, n, f"{what} lower bound")
-    ub = _as_vector(ub, n, f"{what} upper bound")
+    # None on a side means "no bound" there
+    lb = np.full(n, -np.inf) if lb is None else _as_vector(lb, n, f"{what} lower bound")
+    ub = np.full(n, np.inf) if ub is None else _as_vector(ub, n, f"{what} upper bound")
     bad = np.nonzero(lb > ub)[0]
     if bad.size:
         raise ModelError(
@@ -111,7 +112,8 @@ class EconomicOCP:
     nx, nu : int
         State and input dimensions (at least 1).
     x_bounds, u_bounds : pair of array_like, optional
-        ``(lb, ub)``; infinite entries are allowed, NaN is not, ``lb <= ub``.
+        ``(lb, ub)``; infinite entries are allowed, NaN is not, ``lb <= ub``;
+        ``None`` for a side means no bound on that side.
     constraints : callable, optional
         ``h(x, u) -> g`` with ``g <= 0`` (a column of any length).
     name : str

@@ -58,3 +58,24 @@ def test_scheme_strings(s, expected):
 def test_unknown_scheme():
     with pytest.raises(ModelError, match="unknown scheme 'iv'"):
         lq.as_scheme("iv")
+
+
+def test_none_side_means_no_bound():
+    prob = lq.EconomicOCP(lambda x, u: 0.5 * x + u, lambda x, u: x[0] ** 2 + u[0] ** 2, 1, 1,
+                          x_bounds=(None, [1.0]), u_bounds=([-2.0], None))
+    assert prob.x_lb[0] == -np.inf and prob.x_ub[0] == 1.0
+    assert prob.u_lb[0] == -2.0 and prob.u_ub[0] == np.inf
+
+
+@pytest.mark.parametrize("argv", [[], ["analyze", "x.py:f", "--N", "0"], ["analyze", "x.py:f", "--N", "-2"],
+                                  ["reproduce", "--workers", "-3"]])
+def test_cli_argument_errors_exit_2(argv, capsys):
+    from lqempc.cli import main
+
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # argparse reports a bad value with a one-line error and exit 2
+        rc = exc.code
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.strip()
