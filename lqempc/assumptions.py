@@ -204,16 +204,17 @@ def check_local_dissipativity(prob, lqa, st: QuadraticStorage) -> Check:
 
 def check_sampled_dissipativity(prob, ss, lqa, st: QuadraticStorage, n_samples: int = 2048,
                                 seed: int = 0) -> Check:
-    """Eq. DI_str on a deterministic Sobol sample of the box of Z, with storage
+    """Eq. DI_str on a deterministic Sobol sample of the box of Z (the model's ``sample_box``
+    where Z is unbounded), with storage
     ``S(x) = -λ̄ᵀx + ½ΔxᵀPΔx`` (``-λ̄ᵀx`` in lqempc's multiplier sign)."""
     from scipy.stats import qmc
 
     P = st.P if st.P is not None else np.zeros((prob.nx, prob.nx))
-    lb = np.concatenate([prob.x_lb, prob.u_lb])
-    ub = np.concatenate([prob.x_ub, prob.u_ub])
+    lb, ub = prob.finite_box()
     if not (np.all(np.isfinite(lb)) and np.all(np.isfinite(ub))):
         return Check("sampled_strict_dissipativity", None,
-                     "Z has infinite bounds; the dissipation inequality was not sampled.", {}, "1")
+                     "Z has infinite bounds and the model has no sample_box covering them; the "
+                     "dissipation inequality was not sampled.", {}, "1")
     Z = qmc.scale(qmc.Sobol(d=lb.size, scramble=True, seed=seed).random(n_samples), lb, ub)
     zb = np.concatenate([ss.x, ss.u])
     z = ca.SX.sym("z", lb.size)

@@ -8,9 +8,9 @@ from typing import Optional
 import numpy as np
 
 from .exceptions import ModelError
-from .ocp import OCPSolver, shift_solution
+from .ocp import OCPSolver, ocp_solver, shift_solution
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
-from .steady_state import SteadyState, solve_steady_state
+from .steady_state import SteadyState, default_steady_state
 
 __all__ = ["ClosedLoop", "simulate_closed_loop"]
 
@@ -82,7 +82,8 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int,
         Maximum number of steps (``>= 0``).
     steady_state : SteadyState, optional
     solver : OCPSolver, optional
-        A solver built for ``(prob, N, scheme)`` to reuse.
+        A solver built for ``(prob, N, scheme)``; by default the cached one of
+        :func:`lqempc.ocp.ocp_solver` (built on the first call only).
     fixed_point_tol : float or None
         Stop early once ``|x̂_{i+1} - x̂_i|_∞ <= fixed_point_tol`` (a fixed point
         of the closed loop); ``None`` always runs all steps.
@@ -101,9 +102,9 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int,
     x = check_state(prob, x0)
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
         raise ModelError(f"steps must be a non-negative integer, got {steps!r}")
-    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    ss = steady_state if steady_state is not None else default_steady_state(prob)
     if solver is None:
-        solver = OCPSolver(prob, N, s, ss, method=method)
+        solver = ocp_solver(prob, N, s, ss, method=method)
     elif solver.N != N or solver.scheme is not s:
         raise ModelError(f"solver is for N={solver.N}, scheme {solver.scheme.value}; "
                          f"asked for N={N}, scheme {s.value}")

@@ -11,10 +11,10 @@ from .dissipativity import storage_for
 from .lq import LQApproximation, linearize
 from .riccati import riccati_recursion
 from .systems import unobservable_subspace
-from .ocp import OCPSolver
+from .ocp import ocp_solver
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon
-from .qp import LQOCPSolver
-from .steady_state import SteadyState, solve_steady_state
+from .qp import lq_solver
+from .steady_state import SteadyState, default_steady_state
 
 __all__ = ["LQComparison", "compare_lq_nl", "default_directions", "fit_order", "reachable_directions"]
 
@@ -130,7 +130,7 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
     """
     N = check_horizon(N)
     s = as_scheme(scheme)
-    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    ss = steady_state if steady_state is not None else default_steady_state(prob)
     lqa = lqa if lqa is not None else linearize(prob, ss)
     span = prob.x_ub - prob.x_lb
     span = span[np.isfinite(span)]
@@ -142,8 +142,8 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
     if s is Scheme.TERMINAL_EQUALITY:
         D, excluded = reachable_directions(lqa, N, D)
         V = unobservable_subspace(lqa.A, lqa.B)
-    lqs = LQOCPSolver(lqa, N, s, solver)  # raises SolverError when the LQ-OCP is not convex
-    nl = OCPSolver(prob, N, s, ss, storage=storage_for(lqa, psd=True))
+    lqs = lq_solver(lqa, N, s, solver)  # raises SolverError when the LQ-OCP is not convex
+    nl = ocp_solver(prob, N, s, ss, storage=storage_for(lqa, psd=True))
     proj = np.eye(prob.nx) - V @ V.T if V is not None and V.shape[1] else None
     keys = QUANTITIES + ("mu",) + (("lam_raw",) if proj is not None else ())
     errors = {k: np.full(radii.size, np.nan) for k in keys}

@@ -10,7 +10,7 @@ import numpy as np
 
 from .exceptions import ModelError
 from .problem import EconomicOCP, check_horizon, check_state
-from .steady_state import SteadyState, solve_steady_state
+from .steady_state import SteadyState, default_steady_state
 
 __all__ = ["MinTimeSolver", "min_time_horizon", "min_time_map", "MinTimeResult", "DEFAULT_TOL"]
 
@@ -180,8 +180,11 @@ def min_time_horizon(prob: EconomicOCP, x0, N_max: int = 30, steady_state: Optio
     int or None (or MinTimeResult)
         ``0`` when ``x̂`` is already within ``tol`` of ``x̄``.
     """
-    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
-    solver = solver if solver is not None else MinTimeSolver(prob, ss)
+    ss = steady_state if steady_state is not None else default_steady_state(prob)
+    if solver is None:
+        from .cache import cached, steady_state_key
+
+        solver = cached(prob, ("min-time", steady_state_key(ss)), lambda: MinTimeSolver(prob, ss), "MinTimeSolver")
     res = solver.min_time(x0, N_max, tol)
     return res if full else res.N
 
@@ -215,7 +218,7 @@ def min_time_map(prob: EconomicOCP, states, N_max: int = 30, steady_state: Optio
     X = np.atleast_2d(np.asarray(states, float))
     for x in X:
         check_state(prob, x, "initial state")
-    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    ss = steady_state if steady_state is not None else default_steady_state(prob)
     b, key = model_payload(prob)
     items = list(enumerate(X))
     payloads = [{"model": b, "model_key": key, "steady_state": ss, "N_max": int(N_max), "tol": float(tol),

@@ -9,9 +9,9 @@ import numpy as np
 
 from .dissipativity import storage_for
 from .lq import linearize
-from .ocp import OCPSolver
+from .ocp import ocp_solver
 from .problem import EconomicOCP, Scheme, check_horizon
-from .steady_state import SteadyState, solve_steady_state
+from .steady_state import SteadyState, default_steady_state
 from .systems import canonical_adjoint, observable_mismatch, unobservable_subspace
 
 __all__ = ["InvarianceResult", "adjoint_invariance"]
@@ -114,14 +114,14 @@ def adjoint_invariance(prob: EconomicOCP, N: int, steady_state: Optional[SteadyS
     unobservable; in (i) ``x_N = x̄`` enforces invariance and ``δ`` is free.
     """
     N = check_horizon(N)
-    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    ss = steady_state if steady_state is not None else default_steady_state(prob)
     lqa = linearize(prob, ss)
     V = unobservable_subspace(lqa.A, lqa.B)
     proj = np.eye(prob.nx) - V @ V.T
     storage = storage_for(lqa, psd=True)
     out = {}
     for s in Scheme:
-        sol = OCPSolver(prob, N, s, ss, storage=storage).solve(ss.x)
+        sol = ocp_solver(prob, N, s, ss, storage=storage).solve(ss.x)
         lam_can = canonical_adjoint(sol.lam, V, ss.lam) if s is Scheme.TERMINAL_EQUALITY else sol.lam.copy()
         u0, lam0 = sol.u[0].copy(), sol.lam[0].copy()
         u0_err = float(np.max(np.abs(u0 - ss.u)))

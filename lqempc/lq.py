@@ -100,14 +100,31 @@ class LQApproximation:
         weak = (g >= -100 * tol * scale) & (self.mu_bar >= 1e-8 * self._mu_scale())
         return np.nonzero(fin & (near | weak))[0]
 
-    def strictly_complementary(self, rows=None, tol: float = 1e-4) -> bool:
-        """``μ̄_j > tol·max(1, ‖λ̄‖∞, ‖w‖∞)`` on every active row (or on ``rows``).
+    def _spans(self) -> np.ndarray:
+        """Range of each variable of ``z``: its bound span where finite, else ``max(1, |z̄|)``."""
+        nx, nu = self.nx, self.nu
+        g = self.g_bar
+        zb = np.concatenate([self.x_bar, self.u_bar])
+        ub = zb - np.concatenate([g[:nx], g[2 * nx:2 * nx + nu]])
+        lb = zb + np.concatenate([g[nx:2 * nx], g[2 * nx + nu:2 * nx + 2 * nu]])
+        span = ub - lb
+        return np.where(np.isfinite(span) & (span > 0), span, np.maximum(1.0, np.abs(zb)))
 
-        The default ``tol`` sits above the ``√(solver tol)`` level that an
-        interior-point solver leaves on a weakly active row.
+    def strictly_complementary(self, rows=None, tol: float = 1e-3) -> bool:
+        """Every active row has a multiplier that matters: ``μ̄_j s_j > tol·c``.
+
+        ``s_j`` is the range of the bounded variable (1 for rows of ``h``) and
+        ``c = max_i |w_i| s_i`` the cost change over the variables' ranges, so
+        the test does not depend on the units of a variable.  The default
+        ``tol`` sits above the ``√(solver tol)`` level that an interior-point
+        solver leaves on a weakly active row.
         """
         rows = self.active_rows() if rows is None else np.asarray(rows, int)
-        return bool(np.all(self.mu_bar[rows] > tol * self._mu_scale()))
+        nx, nu = self.nx, self.nu
+        spans = self._spans()
+        row_span = np.concatenate([spans[:nx], spans[:nx], spans[nx:], spans[nx:], np.ones(self.h_rows)])
+        c = max(float(np.max(np.abs(self.w) * spans, initial=0.0)), 1e-12)
+        return bool(np.all(self.mu_bar[rows] * row_span[rows] > tol * c))
 
     def terminal_cost(self, scheme: "Scheme | str") -> tuple[np.ndarray, np.ndarray]:
         """``(P_N, p_N) = (V_f,xx, V_f,x)`` of a scheme: zero, or ``(0, λ̄)`` for (iii)."""
@@ -129,6 +146,8 @@ def linearize(prob: EconomicOCP, steady_state: SteadyState) -> LQApproximation:
     Returns
     -------
     LQApproximation
+        The same object for repeated calls with the same model and steady
+        state (:mod:`lqempc.cache`), so that storages computed for it are reused.
 
     Notes
     -----
@@ -142,6 +161,12 @@ def linearize(prob: EconomicOCP, steady_state: SteadyState) -> LQApproximation:
         raise ModelError(
             f"cannot linearize at a failed steady-state solve ({steady_state.status})"
         )
+    from .cache import cached, steady_state_key
+
+    return cached(prob, steady_state_key(steady_state), lambda: _linearize(prob, steady_state), "LQApproximation")
+
+
+def _linearize(prob: EconomicOCP, steady_state: SteadyState) -> LQApproximation:
     nx, nu = prob.nx, prob.nu
     z = ca.SX.sym("z", nx + nu)
     lam = ca.SX.sym("lam", nx)

@@ -12,9 +12,9 @@ import numpy as np
 from .exceptions import ModelError, SolverError
 from .multipliers import merge_two_sided, rotate_adjoints, split_two_sided, unrotate_adjoints
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
-from .steady_state import SteadyState, solve_steady_state
+from .steady_state import SteadyState, default_steady_state
 
-__all__ = ["OCPSolution", "OCPSolver", "solve_ocp", "shift_solution", "METHODS"]
+__all__ = ["OCPSolution", "OCPSolver", "solve_ocp", "shift_solution", "ocp_solver", "METHODS"]
 
 
 @dataclass(frozen=True)
@@ -201,7 +201,7 @@ class OCPSolver:
         self.prob = prob
         self.N = check_horizon(N)
         self.scheme = as_scheme(scheme)
-        ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+        ss = steady_state if steady_state is not None else default_steady_state(prob)
         if not ss.success:
             raise ModelError(f"the steady state of {prob.name} is a failed solve ({ss.status})")
         self.steady_state = ss
@@ -228,10 +228,10 @@ class OCPSolver:
         self.note = ""
         self._sqp_failures = 0  # consecutive; after MAX_SQP_FAILURES the solver uses Ipopt only
         if method == "sqp":
-            from .dissipativity import quadratic_storage
+            from .dissipativity import storage_for
             from .lq import linearize
 
-            st = storage if storage is not None else quadratic_storage(linearize(prob, ss))
+            st = storage if storage is not None else storage_for(linearize(prob, ss), psd=True)
             if st.convexifies:
                 self.P = st.P
                 opts = {"qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False,
@@ -392,8 +392,9 @@ def solve_ocp(prob: EconomicOCP, x0, N: int, scheme, steady_state: Optional[Stea
               *, warm_start=None, raise_on_failure: bool = False, **solver_options) -> OCPSolution:
     """Solve the nonlinear OCP (eq. original_ocp) once.
 
-    Builds an :class:`OCPSolver`; for repeated solves build it yourself and
-    call :meth:`OCPSolver.solve`.
+    Uses the :class:`OCPSolver` of :func:`ocp_solver` (built once per model,
+    horizon, scheme and settings, and found again on later calls); build one
+    yourself for full control.
 
     Parameters
     ----------
@@ -422,5 +423,30 @@ def solve_ocp(prob: EconomicOCP, x0, N: int, scheme, steady_state: Optional[Stea
     ``λ_N = ∇V_f(x_N) + g_xᵀ μ_N`` (ii, iii) or ``ν + g_xᵀ μ_N`` (i).
     """
     check_state(prob, x0)
-    solver = OCPSolver(prob, N, scheme, steady_state, **solver_options)
+    solver = ocp_solver(prob, N, scheme, steady_state, **solver_options)
     return solver.solve(x0, warm_start=warm_start, raise_on_failure=raise_on_failure)
+
+
+def ocp_solver(prob: EconomicOCP, N: int, scheme, steady_state: Optional[SteadyState] = None,
+               **solver_options) -> OCPSolver:
+    """The :class:`OCPSolver` for these arguments, built once and found again in :mod:`lqempc.cache`.
+
+    The key is ``(N, scheme, steady state, method, options, storage)``; the
+    model is held weakly.  A cached solver keeps its state between calls (it
+    stays with Ipopt after repeated SQP failures).
+    """
+    from .cache import array_key, cached, options_key, steady_state_key
+
+    if not isinstance(prob, EconomicOCP):
+        raise ModelError(f"prob must be an EconomicOCP, got {type(prob).__name__}")
+    N = check_horizon(N)
+    s = as_scheme(scheme)
+    if steady_state is None:
+        from .steady_state import default_steady_state
+
+        steady_state = default_steady_state(prob)
+    st = solver_options.get("storage")
+    key = (N, s.value, steady_state_key(steady_state), solver_options.get("method", "sqp"),
+           options_key(solver_options.get("ipopt_options")), options_key(solver_options.get("sqp_options")),
+           array_key(st.P) if st is not None and st.P is not None else None)
+    return cached(prob, key, lambda: OCPSolver(prob, N, s, steady_state, **solver_options), "OCPSolver")

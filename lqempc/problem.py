@@ -12,7 +12,7 @@ from __future__ import annotations
 import enum
 import numbers
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Callable, Optional, Sequence
 
 import casadi as ca
 import numpy as np
@@ -118,6 +118,24 @@ class EconomicOCP:
         ``h(x, u) -> g`` with ``g <= 0`` (a column of any length).
     name : str
         A label used in reports.
+    x_names, u_names : sequence of str, optional
+        Labels of the states and inputs in figures and tables (default
+        ``x[0]``, …, ``u[0]``, …).
+    sample_box : pair of array_like, optional
+        ``(lo, hi)`` of length ``nx`` (states) or ``nx + nu`` (states, then
+        inputs): the box that every sampler (multi-start of the steady state,
+        sampled dissipativity, initial-state grids) uses where a variable has
+        no finite bound.  ``None`` entries fall back to the bounds.
+    continuous : dict, optional
+        Set by :meth:`from_ode`: the ODE, running cost, ``h`` and the method,
+        so that a model can be rebuilt with one part changed.
+
+    ``dynamics`` (and ``stage_cost``, ``constraints``) may also be a
+    ``casadi.Function``: called positionally ``(x, u)``, or, for an
+    integrator, as ``F(x0=x, p=u)["xf"]``.  It is expanded to SX where CasADi
+    can (an integrator of the ``rk`` or ``collocation`` plugin created with
+    ``simplify=True``); if an embedded call remains, a warning gives its cost
+    per evaluation and the fix (:meth:`from_ode`).
 
     Notes
     -----
@@ -138,6 +156,10 @@ class EconomicOCP:
     u_bounds: Optional[tuple] = None
     constraints: Optional[Callable] = None
     name: str = "model"
+    x_names: Optional[Sequence[str]] = None
+    u_names: Optional[Sequence[str]] = None
+    sample_box: Optional[tuple] = None
+    continuous: Optional[dict] = None
 
     def __post_init__(self) -> None:
         for attr in ("nx", "nu"):
@@ -151,6 +173,14 @@ class EconomicOCP:
             raise ModelError(f"constraints must be callable h(x, u) or None, got {self.constraints!r}")
         xlb, xub = _bounds(self.x_bounds, self.nx, "x_bounds")
         ulb, uub = _bounds(self.u_bounds, self.nu, "u_bounds")
+        for attr, n, pre in (("x_names", self.nx, "x"), ("u_names", self.nu, "u")):
+            names = getattr(self, attr)
+            if names is None:
+                names = [f"{pre}[{i}]" for i in range(n)]
+            elif isinstance(names, str) or len(list(names)) != n:
+                raise ModelError(f"{attr} must be a sequence of {n} names, got {names!r}")
+            object.__setattr__(self, attr, tuple(str(v) for v in names))
+        object.__setattr__(self, "_box", _sample_box(self.sample_box, self.nx, self.nu))
         object.__setattr__(self, "_xlb", xlb)
         object.__setattr__(self, "_xub", xub)
         object.__setattr__(self, "_ulb", ulb)
@@ -170,6 +200,8 @@ class EconomicOCP:
 
     @staticmethod
     def _evaluate(part: str, fun: Callable, x, u, n: Optional[int]):
+        if isinstance(fun, ca.Function):
+            return _evaluate_function(part, fun, x, u, n)
         try:
             out = fun(x, u)
         except Exception as exc:  # user code: report which part failed
@@ -187,6 +219,75 @@ class EconomicOCP:
         if n is not None and out.shape[0] != n:
             raise ModelError(f"{part}(x, u) must return {n} entries, got shape {out.shape}")
         return out
+
+    @classmethod
+    def from_ode(cls, ode: Callable, stage_cost: Callable, nx: int, nu: int, h: float, *,
+                 method: str = "rk4", steps: int = 1, degree: int = 3, newton: int = 4,
+                 cost: str = "integrate", **kwargs) -> "EconomicOCP":
+        """A model from a continuous-time ODE ``ẋ = ode(x, u)`` sampled with period ``h``.
+
+        Parameters
+        ----------
+        ode, stage_cost : callable
+            ``ẋ`` and the running cost ``ℓ_c(x, u)`` on CasADi symbols.
+        nx, nu : int
+        h : float
+            Sampling time; the input is held constant over each interval.
+        method : {"euler", "rk4", "collocation"}
+            Explicit Euler, classical Runge–Kutta (default) or Radau IIA
+            collocation of degree ``degree``.
+        steps : int
+            Integrator steps per interval.
+        degree, newton : int
+            Collocation degree and Newton iterations on its equations.
+        cost : {"integrate", "sample"}
+            ``"integrate"`` (default): the stage cost is ``∫_0^h ℓ_c dt`` by the
+            same scheme; ``"sample"``: ``h·ℓ_c(x_k, u_k)``.
+        **kwargs
+            Any other :class:`EconomicOCP` argument (bounds, names, …).
+
+        Returns
+        -------
+        EconomicOCP
+            Its ``dynamics`` and ``stage_cost`` are plain SX functions (no
+            call nodes); ``continuous`` keeps the ODE, ``h`` and the method.
+
+        Notes
+        -----
+        See :func:`lqempc.discretize.discretize` for the schemes and their orders.
+        """
+        from .discretize import discretize
+
+        F, L = discretize(ode, stage_cost, nx, nu, h, method=method, steps=steps, degree=degree,
+                          newton=newton, cost=cost)
+        info = {"ode": ode, "stage_cost": stage_cost, "h": float(h), "method": method, "steps": steps,
+                "degree": degree, "newton": newton, "cost": cost}
+        return cls(F, L, nx, nu, continuous=info, **kwargs)
+
+    def finite_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo, hi)`` over ``z = [x; u]``: bounds where finite, else the ``sample_box``
+        (``±inf`` where neither gives a value)."""
+        lb = np.concatenate([self._xlb, self._ulb])
+        ub = np.concatenate([self._xub, self._uub])
+        blo, bhi = self._box
+        lo = np.where(np.isfinite(lb), lb, np.where(np.isfinite(blo), blo, -np.inf))
+        hi = np.where(np.isfinite(ub), ub, np.where(np.isfinite(bhi), bhi, np.inf))
+        return lo, hi
+
+    def sampling_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Finite ``(lo, hi)`` over ``z = [x; u]`` for samplers.
+
+        Bounds where finite, else the ``sample_box``, else a unit interval
+        next to a finite side (or ``[-1, 1]``).
+        """
+        lb = np.concatenate([self._xlb, self._ulb])
+        ub = np.concatenate([self._xub, self._uub])
+        blo, bhi = self._box
+        lo = np.where(np.isfinite(lb), lb, blo)
+        hi = np.where(np.isfinite(ub), ub, bhi)
+        lo = np.where(np.isfinite(lo), lo, np.where(np.isfinite(hi), hi - 2.0, -1.0))
+        hi = np.where(np.isfinite(hi), hi, lo + 2.0)
+        return lo, hi
 
     # -- bounds ---------------------------------------------------------
     @property
@@ -250,14 +351,16 @@ class EconomicOCP:
         functions, which evaluate on symbols exactly like the originals.
         """
         return (_rebuild, (self._f, self._l, self._h if self.nh else None, self.nx, self.nu,
-                           (self._xlb, self._xub), (self._ulb, self._uub), self.name))
+                           (self._xlb, self._xub), (self._ulb, self._uub), self.name,
+                           self.x_names, self.u_names, self.sample_box))
 
     def replace(self, **changes) -> "EconomicOCP":
         """Return a copy with some constructor arguments changed."""
         kw = dict(
             dynamics=self.dynamics, stage_cost=self.stage_cost, nx=self.nx, nu=self.nu,
             x_bounds=self.x_bounds, u_bounds=self.u_bounds,
-            constraints=self.constraints, name=self.name,
+            constraints=self.constraints, name=self.name, x_names=self.x_names,
+            u_names=self.u_names, sample_box=self.sample_box, continuous=self.continuous,
         )
         kw.update(changes)
         return EconomicOCP(**kw)
@@ -266,8 +369,82 @@ class EconomicOCP:
         return f"EconomicOCP(name={self.name!r}, nx={self.nx}, nu={self.nu}, nh={self.nh})"
 
 
-def _rebuild(f, ell, h, nx, nu, xb, ub, name) -> EconomicOCP:
-    return EconomicOCP(f, ell, nx, nu, x_bounds=xb, u_bounds=ub, constraints=h, name=name)
+def _rebuild(f, ell, h, nx, nu, xb, ub, name, x_names=None, u_names=None, sample_box=None) -> EconomicOCP:
+    return EconomicOCP(f, ell, nx, nu, x_bounds=xb, u_bounds=ub, constraints=h, name=name,
+                       x_names=x_names, u_names=u_names, sample_box=sample_box)
+
+
+def _sample_box(box, nx: int, nu: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)`` over ``[x; u]`` from a ``sample_box`` argument (NaN where not given)."""
+    lo, hi = np.full(nx + nu, np.nan), np.full(nx + nu, np.nan)
+    if box is None:
+        return lo, hi
+    try:
+        blo, bhi = box
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"sample_box must be a pair (lo, hi), got {box!r}") from exc
+    for side, out in ((blo, lo), (bhi, hi)):
+        if side is None:
+            continue
+        arr = np.array([np.nan if v is None else v for v in np.atleast_1d(np.asarray(side, dtype=object))],
+                       dtype=float)
+        if arr.size == 1:
+            arr = np.full(nx, arr[0])
+        if arr.size not in (nx, nx + nu):
+            raise ModelError(f"sample_box sides must have length {nx} or {nx + nu}, got {arr.size}")
+        out[:arr.size] = arr
+    bad = np.isfinite(lo) & np.isfinite(hi) & (lo >= hi)
+    if bad.any():
+        raise ModelError(f"sample_box: lo must be below hi at index {np.nonzero(bad)[0].tolist()}")
+    return lo, hi
+
+
+_WARNED: set = set()
+
+
+def _evaluate_function(part: str, fun: "ca.Function", x, u, n: Optional[int]):
+    """Evaluate a CasADi Function on SX symbols: positionally ``(x, u)``, or as an
+    integrator ``(x0=x, p=u)["xf"]``, expanded to SX where CasADi can."""
+    try:
+        fe = fun.expand()
+    except Exception:  # e.g. CVODES/IDAS integrators: no SX form
+        fe = fun
+    names_in = fe.name_in()
+    try:
+        if "x0" in names_in and "p" in names_in and "xf" in fe.name_out():
+            out = fe(x0=x, p=u)["xf"]
+        elif fe.n_in() == 2:
+            out = fe(x, u)
+        else:
+            raise ModelError(f"{part}: a casadi.Function must take (x, u) or be an integrator with inputs "
+                             f"x0, p; got inputs {names_in}")
+    except ModelError:
+        raise
+    except Exception as exc:
+        raise ModelError(f"{part}: calling the casadi.Function {fun.name()} failed: {exc}") from exc
+    out = ca.SX(out)
+    if out.shape[1] != 1 and out.shape[0] == 1:
+        out = out.T
+    if n is not None and out.shape != (n, 1):
+        raise ModelError(f"{part}(x, u) must return {n} entries, got shape {out.shape}")
+    probe = ca.Function("probe", [x, u], [out])
+    calls = sum(1 for k in range(probe.n_instructions()) if probe.instruction_id(k) == ca.OP_CALL)
+    if calls and fun.name() not in _WARNED:
+        import time
+        import warnings
+
+        _WARNED.add(fun.name())
+        xv, uv = np.ones(x.shape[0]) * 0.5, np.ones(u.shape[0]) * 0.5
+        t0 = time.perf_counter()
+        for _ in range(20):
+            probe(xv, uv)
+        per = (time.perf_counter() - t0) / 20
+        warnings.warn(f"{part}: the casadi.Function {fun.name()!r} keeps {calls} embedded call node(s) that "
+                      f"CasADi cannot expand to SX ({per * 1e3:.3g} ms per evaluation, and every derivative "
+                      "is evaluated through it); write the model with lqempc.EconomicOCP.from_ode, or create "
+                      "the integrator with the 'rk' or 'collocation' plugin and the option simplify=True, "
+                      "which expands to SX", stacklevel=4)
+    return out
 
 
 def check_state(prob: EconomicOCP, x0: object, name: str = "x0") -> np.ndarray:

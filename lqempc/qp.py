@@ -37,7 +37,7 @@ from .multipliers import unrotate_adjoints
 from .ocp import OCPSolution
 from .problem import Scheme, as_scheme, check_horizon
 
-__all__ = ["LQOCPSolver", "solve_lq_ocp", "lq_feedback", "SOLVERS"]
+__all__ = ["LQOCPSolver", "solve_lq_ocp", "lq_solver", "lq_feedback", "SOLVERS"]
 
 SOLVERS = ("osqp", "clarabel")
 
@@ -315,10 +315,26 @@ def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, solver: str = "osqp",
         \\quad\\text{s.t.}\\quad Δx_0 = x̂ - x̄,\\; Δx_{k+1} = AΔx_k + BΔu_k,\\;
         CΔx_k + DΔu_k + g(z̄) \\le 0.
 
-    For repeated solves build an :class:`LQOCPSolver` once.
+    The :class:`LQOCPSolver` is set up once per ``(lqa, N, scheme, solver,
+    settings)`` and found again on later calls (:func:`lq_solver`).
     """
-    return LQOCPSolver(lqa, N, scheme, solver, storage=storage, settings=settings).solve(
+    return lq_solver(lqa, N, scheme, solver, storage=storage, settings=settings).solve(
         x0, raise_on_failure=raise_on_failure)
+
+
+def lq_solver(lqa: LQApproximation, N: int, scheme, solver: str = "osqp", *,
+              storage: Optional[QuadraticStorage] = None, settings: Optional[dict] = None) -> LQOCPSolver:
+    """The :class:`LQOCPSolver` for these arguments, set up once per ``lqa`` (:mod:`lqempc.cache`)."""
+    from .cache import array_key, cached, options_key
+
+    if not isinstance(lqa, LQApproximation):
+        raise ModelError(f"lqa must be an LQApproximation, got {type(lqa).__name__}")
+    N = check_horizon(N)
+    s = as_scheme(scheme)
+    key = (N, s.value, solver, options_key(settings),
+           array_key(storage.P) if storage is not None and storage.P is not None else None)
+    return cached(lqa, key, lambda: LQOCPSolver(lqa, N, s, solver, storage=storage, settings=settings),
+                  "LQOCPSolver")
 
 
 def lq_feedback(lqa: LQApproximation, N: int, scheme) -> dict:

@@ -12,7 +12,7 @@ from .exceptions import SolverError
 from .multipliers import bound_multipliers
 from .problem import EconomicOCP
 
-__all__ = ["SteadyState", "solve_steady_state"]
+__all__ = ["SteadyState", "solve_steady_state", "default_steady_state"]
 
 
 @dataclass(frozen=True)
@@ -53,20 +53,18 @@ class SteadyState:
         }
 
 
-def _initial_guesses(prob: EconomicOCP, n_starts: int) -> list[np.ndarray]:
-    """Deterministic starts: box centre, then a Halton sequence over the box.
+def _initial_guesses(prob: EconomicOCP, n_starts: int, sample_box=None) -> list[np.ndarray]:
+    """Deterministic starts: box centre, then a Halton sequence over the sampling box.
 
-    Infinite bounds are replaced by ±1 around 0 (or around the finite one).
+    The box is :meth:`EconomicOCP.sampling_box` (bounds where finite, else the
+    model's or the call's ``sample_box``, else a unit interval).
     """
-    lb = np.concatenate([prob.x_lb, prob.u_lb])
-    ub = np.concatenate([prob.x_ub, prob.u_ub])
-    lo = np.where(np.isfinite(lb), lb, np.where(np.isfinite(ub), ub - 2.0, -1.0))
-    hi = np.where(np.isfinite(ub), ub, lo + 2.0)
     from scipy.stats import qmc
 
+    lo, hi = (prob.replace(sample_box=sample_box) if sample_box is not None else prob).sampling_box()
     pts = [0.5 * (lo + hi)]
     if n_starts > 1:
-        sample = qmc.Halton(d=lb.size, scramble=False).random(n_starts)[1:]
+        sample = qmc.Halton(d=lo.size, scramble=False).random(n_starts)[1:]
         # keep starts away from the bounds, where Ipopt's barrier pushes anyway
         pts += [lo + (0.05 + 0.9 * s) * (hi - lo) for s in sample]
     return pts[:n_starts]
@@ -80,6 +78,7 @@ def solve_steady_state(
     tol: float = 1e-10,
     agree_tol: float = 1e-5,
     raise_on_failure: bool = False,
+    sample_box=None,
 ) -> SteadyState:
     """Solve the SOP ``min ℓ(x,u) s.t. x = f(x,u), g(x,u) <= 0`` with Ipopt.
 
@@ -89,7 +88,8 @@ def solve_steady_state(
     n_starts : int
         Number of deterministic starts (box centre plus Halton points).
     initial_guesses : sequence of array_like, optional
-        Explicit starts ``[x; u]``; replaces the automatic ones.
+        Explicit starts, each a vector ``[x; u]`` of length ``nx + nu``; they
+        replace the automatic ones (box centre plus Halton points).
     tol : float
         Ipopt tolerance.
     agree_tol : float
@@ -97,6 +97,9 @@ def solve_steady_state(
         this (max norm); otherwise ``message`` says so.
     raise_on_failure : bool
         Raise :class:`SolverError` when no start succeeds.
+    sample_box : pair of array_like, optional
+        Box for the automatic starts where variables are unbounded (see
+        :class:`EconomicOCP`); overrides the model's.
 
     Returns
     -------
@@ -125,7 +128,7 @@ def solve_steady_state(
     guesses = (
         [np.asarray(g, dtype=float).reshape(-1) for g in initial_guesses]
         if initial_guesses is not None
-        else _initial_guesses(prob, n_starts)
+        else _initial_guesses(prob, n_starts, sample_box)
     )
     starts = []
     for z0 in guesses:
@@ -156,7 +159,11 @@ def solve_steady_state(
                    f"different point (worst cost {max(s['cost'] for s in far):.6g} vs best "
                    f"{best['cost']:.6g}); the best is kept")
         else:
-            msg = f"{len(good)} of {len(starts)} starts converged, all to the same point"
+            msg = (f"{len(good)} of {len(starts)} start{'s' if len(starts) != 1 else ''} converged, "
+                   + ("all to the same point" if len(good) > 1 else "to this point"))
+        bad = [(i, s) for i, s in enumerate(starts) if not s["success"]]
+        if bad:
+            msg += "; failed: " + ", ".join(f"start {i} ({s['status']}, cost {s['cost']:.3g})" for i, s in bad)
     zb = best["z"]
     mu = np.concatenate([bound_multipliers(best["lam_x"][:nx], best["lam_x"][nx:]),
                          np.maximum(best["lam_g"][nx:], 0.0)])
@@ -164,3 +171,10 @@ def solve_steady_state(
         x=zb[:nx].copy(), u=zb[nx:].copy(), lam=best["lam_g"][:nx].copy(), mu=mu,
         cost=float(best["cost"]), success=success, status=status, message=msg, starts=public,
     )
+
+
+def default_steady_state(prob: EconomicOCP) -> SteadyState:
+    """``solve_steady_state(prob, raise_on_failure=True)``, solved once per model (:mod:`lqempc.cache`)."""
+    from .cache import cached
+
+    return cached(prob, "default", lambda: solve_steady_state(prob, raise_on_failure=True), "SteadyState")

@@ -32,7 +32,7 @@ import numpy as np
 
 from .exceptions import ModelError
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
-from .steady_state import SteadyState, solve_steady_state
+from .steady_state import SteadyState, default_steady_state
 
 __all__ = ["HorizonStudy", "stabilizing_horizon", "grid_states", "sobol_states", "StudyStore",
            "fit_exponential", "run_tasks", "model_payload"]
@@ -47,12 +47,14 @@ def grid_states(prob: EconomicOCP, n: int | Sequence[int] = 11, *, lb=None, ub=N
     n : int or sequence of int
         Points per axis.
     lb, ub : array_like, optional
-        Override the box (needed when state bounds are infinite).
+        Override the box (default: the state bounds, and the model's
+        ``sample_box`` where they are infinite).
     """
-    lo = np.asarray(prob.x_lb if lb is None else lb, float)
-    hi = np.asarray(prob.x_ub if ub is None else ub, float)
+    blo, bhi = prob.finite_box()
+    lo = np.asarray(blo[:prob.nx] if lb is None else lb, float)
+    hi = np.asarray(bhi[:prob.nx] if ub is None else ub, float)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        raise ModelError("grid_states needs a finite box: pass lb and ub")
+        raise ModelError("grid_states needs a finite box: give the model a sample_box, or pass lb and ub")
     ns = [int(n)] * prob.nx if np.isscalar(n) else [int(k) for k in n]
     axes = [np.linspace(a, b, k) for a, b, k in zip(lo, hi, ns)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, prob.nx)
@@ -62,10 +64,11 @@ def sobol_states(prob: EconomicOCP, n: int, *, seed: int = 0, lb=None, ub=None) 
     """``n`` scrambled Sobol points in the state box, deterministic by ``seed``."""
     from scipy.stats import qmc
 
-    lo = np.asarray(prob.x_lb if lb is None else lb, float)
-    hi = np.asarray(prob.x_ub if ub is None else ub, float)
+    blo, bhi = prob.finite_box()
+    lo = np.asarray(blo[:prob.nx] if lb is None else lb, float)
+    hi = np.asarray(bhi[:prob.nx] if ub is None else ub, float)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        raise ModelError("sobol_states needs a finite box: pass lb and ub")
+        raise ModelError("sobol_states needs a finite box: give the model a sample_box, or pass lb and ub")
     import warnings
 
     with warnings.catch_warnings():  # n need not be a power of 2 for a sample of states
@@ -334,7 +337,7 @@ def stabilizing_horizon(prob: EconomicOCP, scheme, initial_states, N_values: Ite
         check_state(prob, x, "initial state")
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
         raise ModelError(f"steps must be a non-negative integer, got {steps!r}")
-    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    ss = steady_state if steady_state is not None else default_steady_state(prob)
     storage = None
     if method == "sqp":
         from .dissipativity import quadratic_storage

@@ -7,11 +7,11 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .dissipativity import quadratic_storage
+from .dissipativity import storage_for
 from .lq import linearize
-from .ocp import OCPSolver
+from .ocp import ocp_solver
 from .problem import EconomicOCP, check_state
-from .steady_state import SteadyState, solve_steady_state
+from .steady_state import SteadyState, default_steady_state
 
 __all__ = ["MultiplierEstimate", "estimate_multiplier"]
 
@@ -69,15 +69,15 @@ def estimate_multiplier(prob: EconomicOCP, x0, horizons: Sequence[int] = (10, 20
     SOP's steady state, but scheme (ii) uses it only for the initial guess.)
     """
     x0 = check_state(prob, x0)
-    ss = steady_state if steady_state is not None else solve_steady_state(prob, raise_on_failure=True)
+    ss = steady_state if steady_state is not None else default_steady_state(prob)
     Ns = np.asarray(list(horizons), int)
     lam = np.full((Ns.size, prob.nx), np.nan)
     xs = np.full((Ns.size, prob.nx), np.nan)
     us = np.full((Ns.size, prob.nu), np.nan)
     ok = np.zeros(Ns.size, bool)
-    storage = quadratic_storage(linearize(prob, ss))  # one SDP for all horizons
+    storage = storage_for(linearize(prob, ss))  # one SDP for all horizons
     for i, N in enumerate(Ns):
-        sol = OCPSolver(prob, int(N), "ii", ss, storage=storage).solve(x0)
+        sol = ocp_solver(prob, int(N), "ii", ss, storage=storage).solve(x0)
         ok[i] = sol.success
         if sol.success:
             m = int(N) // 2

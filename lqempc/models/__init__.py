@@ -9,7 +9,9 @@ storage; ``active_indefinite`` has an indefinite ``W`` that is positive
 definite on the critical cone of its active bound.
 """
 
+from .continuous import bailey, van_de_vusse
 from .cstr import cstr
 from .examples import active_indefinite, bound_active, indefinite_storage, lq_example
 
-__all__ = ["cstr", "lq_example", "bound_active", "indefinite_storage", "active_indefinite"]
+__all__ = ["cstr", "lq_example", "bound_active", "indefinite_storage", "active_indefinite",
+           "van_de_vusse", "bailey"]

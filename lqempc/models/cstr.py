@@ -52,5 +52,5 @@ def cstr(h: float = 0.1) -> EconomicOCP:
     return EconomicOCP(
         dynamics, stage_cost, nx=2, nu=1,
         x_bounds=([0.0, 0.0], [1.0, 1.0]), u_bounds=([0.0], [20.0]),
-        name="cstr",
+        name="cstr", x_names=("x_A", "x_B"), u_names=("u",),
     )
