@@ -1,6 +1,6 @@
 """Benchmarks of lqempc (a script, not a test).
 
-    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|all] [--repeats K]
+    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|all] [--repeats K]
 
 Every ratio is measured side by side in one run; medians over ``--repeats``.
 """
@@ -127,9 +127,58 @@ def bench_sweep(repeats: int) -> None:
         print(f"{w:>8} {dt:>9.2f} {n:>11d} {n / dt:>9.0f}")
 
 
+def _vdv_integrator_model():
+    """The van de Vusse reactor with a CasADi integrator object as dynamics (same RK4, same steps)."""
+    import casadi as ca
+
+    ref = lq.models.van_de_vusse()
+    c = ref.continuous
+    x, u = ca.MX.sym("x", 4), ca.MX.sym("u", 2)
+    F = ca.integrator("vdv", "rk", {"x": x, "p": u, "ode": c["ode"](x, u)}, 0, c["h"],
+                      {"number_of_finite_elements": c["steps"], "simplify": True})
+    return lq.EconomicOCP(F, ref.stage_cost, 4, 2, x_bounds=ref.x_bounds, u_bounds=ref.u_bounds,
+                          name="van-de-vusse (integrator)", x_names=ref.x_names, u_names=ref.u_names)
+
+
+def bench_models(repeats: int) -> None:
+    """Each pipeline stage on the van de Vusse reactor: (a) from_ode, (b) a CasADi integrator
+    object, (c) the first and (d) a second plain call on the same model (cache)."""
+    from lqempc.cache import clear_cache
+
+    stages = {
+        "steady state": lambda p: lq.solve_steady_state(p),
+        "linearize": lambda p: lq.linearize(p, lq.solve_steady_state(p)),
+        "check_assumptions": lambda p: lq.check_assumptions(p, N=10, compare=False),
+        "solve_ocp N=20": lambda p: lq.solve_ocp(p, X0_VDV, 20, "iii"),
+        "closed loop 30 steps": lambda p: lq.simulate_closed_loop(p, X0_VDV, 20, "iii", 30),
+        "compare_lq_nl (iii)": lambda p: lq.compare_lq_nl(p, 10, "iii"),
+    }
+    lq.check_assumptions(lq.models.van_de_vusse(), N=5, compare=False)  # warm-up: imports, first solves
+    print("van de Vusse reactor (4 states, 2 inputs, RK4 with 2 steps per 20 s): seconds per stage")
+    print(f"{'stage':<22} {'(a) from_ode':>13} {'(b) integrator':>15} {'(b)/(a)':>8} "
+          f"{'(c) 1st call':>13} {'(d) 2nd call':>13} {'(d)/(c)':>8}")
+    for name, fn in stages.items():
+        clear_cache()
+        a = lq.models.van_de_vusse()
+        t0 = time.perf_counter(); fn(a); ta = time.perf_counter() - t0
+        clear_cache()
+        b = _vdv_integrator_model()
+        t0 = time.perf_counter(); fn(b); tb = time.perf_counter() - t0
+        t0 = time.perf_counter(); fn(a); t2 = time.perf_counter() - t0  # a second call on (a)
+        clear_cache()
+        c = lq.models.van_de_vusse()
+        t0 = time.perf_counter(); fn(c); tc = time.perf_counter() - t0
+        t0 = time.perf_counter(); fn(c); td = time.perf_counter() - t0
+        print(f"{name:<22} {ta:>13.3f} {tb:>15.3f} {tb / ta:>8.2f} {tc:>13.3f} {td:>13.3f} {td / tc:>8.2f}")
+
+
+#: initial state of the model benchmarks: off the optimum, inside the box
+X0_VDV = np.array([2.5, 1.0, 112.0, 110.0])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "all"])
+    ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "models", "all"])
     ap.add_argument("--repeats", type=int, default=15)
     args = ap.parse_args()
     if args.section in ("ocp", "all"):
@@ -140,6 +189,8 @@ def main() -> None:
         bench_closed_loop(args.repeats)
     if args.section in ("sweep", "all"):
         bench_sweep(args.repeats)
+    if args.section in ("models", "all"):
+        bench_models(args.repeats)
 
 
 if __name__ == "__main__":

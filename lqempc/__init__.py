@@ -14,14 +14,14 @@ from .exceptions import ModelError, SolverError
 from .problem import EconomicOCP, Scheme, as_scheme
 from .steady_state import SteadyState, solve_steady_state
 from .lq import LQApproximation, linearize, lq_model
-from .ocp import OCPSolution, OCPSolver, shift_solution, solve_ocp
+from .ocp import OCPSolution, OCPSolver, ocp_solver, shift_solution, solve_ocp
 from .structure import euler_lagrange_residuals
 from .dissipativity import QuadraticStorage, quadratic_storage, storage_for
 from .riccati import RiccatiResult, riccati_recursion
 from .convexity import Convexity, lq_ocp_convexity
 from .convexify import Convexification, convexify
 from .systems import canonical_adjoint
-from .qp import LQOCPSolver, solve_lq_ocp
+from .qp import LQOCPSolver, lq_solver, solve_lq_ocp
 from .compare import LQComparison, compare_lq_nl
 from .assumptions import AssumptionReport, Check, check_assumptions
 from .invariance import InvarianceResult, adjoint_invariance
@@ -30,6 +30,7 @@ from .closed_loop import ClosedLoop, simulate_closed_loop
 from .horizon import MinTimeResult, MinTimeSolver, min_time_horizon
 from .sweep import HorizonStudy, grid_states, sobol_states, stabilizing_horizon
 from . import plotting
+from .cache import clear_cache
 
 try:
     __version__ = _version("lqempc")
@@ -46,5 +47,5 @@ __all__ = [
     "ClosedLoop", "simulate_closed_loop", "MinTimeResult", "MinTimeSolver", "min_time_horizon",
     "HorizonStudy", "grid_states", "sobol_states", "stabilizing_horizon", "storage_for",
     "RiccatiResult", "riccati_recursion", "Convexity", "lq_ocp_convexity", "Convexification", "convexify",
-    "canonical_adjoint",
+    "canonical_adjoint", "ocp_solver", "lq_solver", "clear_cache",
 ]

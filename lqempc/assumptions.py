@@ -372,7 +372,11 @@ def check_assumptions(prob: EconomicOCP, steady_state: Optional[SteadyState] = N
     ``W̃(P)``, so ``W̃(P) ≻ 0`` is the local (second-order) certificate.
     """
     N = check_horizon(N)
-    ss = steady_state if steady_state is not None else solve_steady_state(prob)
+    if steady_state is None:
+        from .cache import cached
+
+        steady_state = cached(prob, "default-unchecked", lambda: solve_steady_state(prob), "SteadyState")
+    ss = steady_state
     if not ss.success:
         c = Check("steady_state", False, f"the steady-state problem failed: {ss.status}", {}, "SOP")
         return AssumptionReport([c], prob.name, N)
