@@ -164,7 +164,6 @@ def bench_models(repeats: int) -> None:
         clear_cache()
         b = _vdv_integrator_model()
         t0 = time.perf_counter(); fn(b); tb = time.perf_counter() - t0
-        t0 = time.perf_counter(); fn(a); t2 = time.perf_counter() - t0  # a second call on (a)
         clear_cache()
         c = lq.models.van_de_vusse()
         t0 = time.perf_counter(); fn(c); tc = time.perf_counter() - t0

@@ -120,7 +120,7 @@ class LQApproximation:
         solver leaves on a weakly active row.
         """
         rows = self.active_rows() if rows is None else np.asarray(rows, int)
-        nx, nu = self.nx, self.nu
+        nx = self.nx
         spans = self._spans()
         row_span = np.concatenate([spans[:nx], spans[:nx], spans[nx:], spans[nx:], np.ones(self.h_rows)])
         c = max(float(np.max(np.abs(self.w) * spans, initial=0.0)), 1e-12)
