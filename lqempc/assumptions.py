@@ -203,14 +203,14 @@ def check_local_dissipativity(prob, lqa, st: QuadraticStorage) -> Check:
 
 
 def check_sampled_dissipativity(prob, ss, lqa, st: QuadraticStorage, n_samples: int = 2048,
-                                seed: int = 0) -> Check:
+                                seed: int = 0, sample_box=None) -> Check:
     """Eq. DI_str on a deterministic Sobol sample of the box of Z (the model's ``sample_box``
     where Z is unbounded), with storage
     ``S(x) = -λ̄ᵀx + ½ΔxᵀPΔx`` (``-λ̄ᵀx`` in lqempc's multiplier sign)."""
     from scipy.stats import qmc
 
     P = st.P if st.P is not None else np.zeros((prob.nx, prob.nx))
-    lb, ub = prob.finite_box()
+    lb, ub = (prob.replace(sample_box=sample_box) if sample_box is not None else prob).finite_box()
     if not (np.all(np.isfinite(lb)) and np.all(np.isfinite(ub))):
         return Check("sampled_strict_dissipativity", None,
                      "Z has infinite bounds and the model has no sample_box covering them; the "
@@ -337,7 +337,7 @@ def check_second_order(prob, ss, lqa, N: int) -> Check:
 
 
 def check_assumptions(prob: EconomicOCP, steady_state: Optional[SteadyState] = None, N: int = 10, *,
-                      compare: bool = True, n_samples: int = 2048) -> AssumptionReport:
+                      compare: bool = True, n_samples: int = 2048, sample_box=None) -> AssumptionReport:
     """Check the paper's assumptions numerically.
 
     Parameters
@@ -350,6 +350,9 @@ def check_assumptions(prob: EconomicOCP, steady_state: Optional[SteadyState] = N
         Run the (slower) LQ-vs-nonlinear comparison.
     n_samples : int
         Points of the sampled dissipation check.
+    sample_box : pair of array_like, optional
+        Box over ``[x; u]`` (or ``x``) for the sampled check where the model is
+        unbounded; overrides the model's ``sample_box``.
 
     Returns
     -------
@@ -388,7 +391,8 @@ def check_assumptions(prob: EconomicOCP, steady_state: Optional[SteadyState] = N
     storage = storage_for(lqa, psd=False, active=cone)  # one SDP for both dissipativity checks
     checks += [check_strict_complementarity(prob, lqa), check_adjoint_observable(lqa),
                check_local_dissipativity(prob, lqa, storage),
-               check_sampled_dissipativity(prob, ss, lqa, storage, n_samples), check_lq_convex(lqa, N),
+               check_sampled_dissipativity(prob, ss, lqa, storage, n_samples, sample_box=sample_box),
+               check_lq_convex(lqa, N),
                check_lq_rh(lqa, N)]
     if compare:
         checks.append(check_second_order(prob, ss, lqa, N))

@@ -311,7 +311,8 @@ def render_markdown(rep: dict, paper: bool) -> str:
           f"| x̄ | {np.round(ss['x'], 8).tolist()} |" + (f" {PAPER['x_bar']} |" if paper else ""),
           f"| ū | {np.round(ss['u'], 8).tolist()} |" + (f" {PAPER['u_bar']} |" if paper else ""),
           f"| λ̄ | {np.round(ss['lam'], 6).tolist()} |" + (f" {PAPER['lam_bar']} |" if paper else ""),
-          "", f"Eigenvalues of the Lagrangian Hessian W: {np.round(rep['lq']['W_eigenvalues'], 4).tolist()}.", ""]
+          "", f"Steady-state solve: {ss.get('message', '')}.", "",
+          f"Eigenvalues of the Lagrangian Hessian W: {np.round(rep['lq']['W_eigenvalues'], 4).tolist()}.", ""]
     L += ["## Table 1: minimal stabilizing horizon", "", table1_markdown(rep, paper), ""]
     ii = rep["table1"]["ii"]
     L += ["Scheme (ii), eventual deviation ρ(N) = max over sampled x̂₀ of |x̂_T − x̄|:", "",

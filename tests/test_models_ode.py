@@ -162,6 +162,8 @@ def test_sample_box_makes_sampled_dissipativity_conclusive():
     assert r["sampled_strict_dissipativity"].holds is True
     prob2 = prob.replace(sample_box=None)
     assert lq.check_assumptions(prob2, N=5, compare=False)["sampled_strict_dissipativity"].holds is None
+    r2 = lq.check_assumptions(prob2, N=5, compare=False, sample_box=([-5.0, -5.0], [5.0, 5.0]))
+    assert r2["sampled_strict_dissipativity"].holds is True
 
 
 def test_bailey_steady_state_closed_form():
