@@ -295,13 +295,16 @@ def check_lq_rh(lqa, N: int) -> Check:
                  {"per_scheme": per, "N": N}, "3(ii)")
 
 
-def _second_order_one(prob, ss, lqa, N, s) -> dict:
+def _second_order_one(prob, ss, lqa, N, s, cmp=None) -> dict:
     from .compare import compare_lq_nl
 
-    try:
-        cmp = compare_lq_nl(prob, N, s, steady_state=ss, lqa=lqa)
-    except SolverError as exc:  # the LQ-OCP is not convex for this scheme and N
-        return {"defined": False, "reason": str(exc)}
+    if isinstance(cmp, Exception):
+        return {"defined": False, "reason": str(cmp)}
+    if cmp is None:
+        try:
+            cmp = compare_lq_nl(prob, N, s, steady_state=ss, lqa=lqa)
+        except SolverError as exc:  # the LQ-OCP is not convex for this scheme and N
+            return {"defined": False, "reason": str(exc)}
     orders = {k: cmp.order[k] for k in ("x", "u", "lam")}
     errs = [cmp.errors[k] for k in ("x", "u", "lam")]
     worst = max((float(np.nanmax(e)) for e in errs if np.isfinite(e).any()), default=np.nan)
@@ -318,10 +321,15 @@ def _second_order_one(prob, ss, lqa, N, s) -> dict:
     return out
 
 
-def check_second_order(prob, ss, lqa, N: int) -> Check:
+def check_second_order(prob, ss, lqa, N: int, comparisons: Optional[dict] = None) -> Check:
     """Assumption 3(iii) per scheme where the LQ-OCP is defined; the verdict is scheme (iii)'s,
-    the scheme whose analysis uses it."""
-    per = {s.value: _second_order_one(prob, ss, lqa, N, s) for s in Scheme}
+    the scheme whose analysis uses it.
+
+    ``comparisons`` maps a scheme to an :class:`LQComparison` already computed
+    (or to the ``SolverError`` that prevented it); missing schemes are computed.
+    """
+    comparisons = comparisons or {}
+    per = {s.value: _second_order_one(prob, ss, lqa, N, s, comparisons.get(s)) for s in Scheme}
     parts = []
     for k, d in per.items():
         if not d["defined"]:

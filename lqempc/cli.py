@@ -26,24 +26,38 @@ def _int_at_least(lo: int, what: str):
 
 
 _positive_int = _int_at_least(1, "a positive integer")
+
+
+def _box(text: str) -> tuple:
+    """``lo1,lo2,..:hi1,hi2,..`` (``None`` or empty for no value) as a pair of lists."""
+    try:
+        lo, hi = text.split(":")
+        conv = lambda part: [None if v.strip() in ("", "None") else float(v) for v in part.split(",")]
+        return conv(lo), conv(hi)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO,..:HI,.. (e.g. -1,-1:1,1), got {text!r}") from None
 _workers = _int_at_least(0, "a non-negative integer (0: all cores)")
+
+
+class _Parser(argparse.ArgumentParser):
+    """Argument errors as one line (``prog: error: …``) and exit code 2, without the usage block."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="lqempc",
         description="Analyse economic MPC through the LQ approximation of its OCP "
                     "(Faulwasser & Zanon, 'Primal or Dual Terminal Constraints in Economic MPC?').",
     )
     p.add_argument("--version", action="version", version=f"lqempc {__version__}")
-    sub = p.add_subparsers(dest="command")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
     r = sub.add_parser("reproduce", help="reproduce the paper's study of its reactor (Table 1, Figure 1, ...)")
     r.add_argument("--out", default="lqempc-report", help="output directory (default: lqempc-report)")
-    r.add_argument("--quick", action="store_true", help="coarser grids and fewer horizons")
-    r.add_argument("--workers", type=_workers, default=0, help="worker processes (default: all cores)")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
     a = sub.add_parser("analyze", help="the same study for your model: MODULE:FACTORY returning an EconomicOCP "
                                        "(this imports and runs your code)")
     a.add_argument("factory", metavar="MODULE:FACTORY",
@@ -51,9 +65,17 @@ def build_parser() -> argparse.ArgumentParser:
                         "models.py, and a function returning an lqempc.EconomicOCP")
     a.add_argument("--N", type=_positive_int, default=10, help="horizon of the assumption checks (default 10)")
     a.add_argument("--out", default="lqempc-analysis", help="output directory (default: lqempc-analysis)")
-    a.add_argument("--quick", action="store_true")
-    a.add_argument("--workers", type=_workers, default=0, help="worker processes (default: all cores)")
-    a.add_argument("--quiet", action="store_true")
+    a.add_argument("--samples", type=_positive_int, default=None,
+                   help="number of sampled initial states (a grid up to 2 states, Sobol points beyond)")
+    a.add_argument("--box", type=_box, default=None, metavar="LO,..:HI,..",
+                   help="sampling box of the states where they have no finite bound, e.g. -1,-1:1,1")
+    for sp in (r, a):
+        sp.add_argument("--quick", action="store_true", help="coarser grids and fewer horizons")
+        sp.add_argument("--workers", type=_workers, default=0, help="worker processes (default: all cores)")
+        sp.add_argument("--resume", action="store_true",
+                        help="continue the study in --out from its report.json (refuses a different study)")
+        sp.add_argument("--verbose", action="store_true", help="show CasADi's and the solvers' messages")
+        sp.add_argument("--quiet", action="store_true", help="no progress output")
     ss = sub.add_parser("steady-state", help="solve the steady-state problem of a built-in model")
     ss.add_argument("--model", default="cstr", help="built-in model name (default: cstr)")
     return p
@@ -98,36 +120,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
-    if args.command == "reproduce":
-        from .reproduce import reproduce, table1_markdown
-
-        rep = reproduce(args.out, quick=args.quick, workers=args.workers, quiet=args.quiet)
-        print(table1_markdown(rep, paper=True))
-        print(f"\nreport: {args.out}/report.md ({rep['timing']['total_s']} s)")
-        return 0
-    if args.command == "analyze":
-        from .problem import EconomicOCP
-        from .reproduce import StudySettings, run_study, table1_markdown
-
-        try:
-            factory = load_factory(args.factory)
-        except ValueError as exc:
-            print(f"lqempc analyze: {exc}", file=sys.stderr)
-            return 2
-        try:
-            prob = factory()
-        except Exception as exc:
-            print(f"lqempc analyze: {args.factory}() raised {type(exc).__name__}: {exc}", file=sys.stderr)
-            return 2
-        if not isinstance(prob, EconomicOCP):
-            print(f"lqempc analyze: {args.factory}() returned {type(prob).__name__}, expected an "
-                  "lqempc.EconomicOCP", file=sys.stderr)
-            return 2
-        rep = run_study(prob, args.out, StudySettings.make(quick=args.quick, workers=args.workers, N=args.N),
-                        paper=False, quiet=args.quiet)
-        print(table1_markdown(rep, paper=False))
-        print(f"\nreport: {args.out}/report.md ({rep['timing']['total_s']} s)")
-        return 0
+    if args.command in ("reproduce", "analyze"):
+        return _study(args)
     if args.command == "steady-state":
         from . import models, solve_steady_state
 
@@ -140,6 +134,78 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(json.dumps(ss.to_dict(), indent=2))
         return 0 if ss.success else 1
     return 0  # pragma: no cover
+
+
+def _finish(rep: dict, out, paper: bool) -> int:
+    from .reproduce import table1_markdown
+
+    print(table1_markdown(rep, paper=paper))
+    missing = rep.get("not_computed", [])
+    line = f"\nreport: {out}/report.md ({rep['timing']['total_s']} s)"
+    if missing:
+        stages = rep.get("stages", {})
+        roots = [k for k in missing if stages[k].get("reason", {}).get("type") != "dependency"]
+        deps = len(missing) - len(roots)
+        print(line + f"; not computed: {', '.join(roots)}"
+              + (f" (and {deps} stage{'s' if deps != 1 else ''} that need{'s' if deps == 1 else ''} it)" if deps else ""))
+        return 1
+    print(line)
+    return 0
+
+
+def _study(args) -> int:
+    """``reproduce`` and ``analyze``: argument checks (exit 2, nothing left behind), then the study."""
+    import shutil
+    from pathlib import Path
+
+    from .exceptions import ModelError
+    from .problem import EconomicOCP
+    from .reproduce import StudySettings, run_study
+    from .study import check_writable
+
+    cmd = f"lqempc {args.command}"
+    out = Path(args.out)
+    try:
+        created = check_writable(out)
+    except ModelError as exc:
+        print(f"{cmd}: {exc}", file=sys.stderr)
+        return 2
+
+    def fail(msg: str) -> int:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        print(f"{cmd}: {msg}", file=sys.stderr)
+        return 2
+
+    if args.command == "reproduce":
+        from .models import cstr
+
+        prob, paper, N, samples = cstr(), True, None, None
+    else:
+        try:
+            factory = load_factory(args.factory)
+        except ValueError as exc:
+            return fail(str(exc))
+        try:
+            prob = factory()
+        except Exception as exc:
+            return fail(f"{args.factory}() raised {type(exc).__name__}: {exc}")
+        if not isinstance(prob, EconomicOCP):
+            return fail(f"{args.factory}() returned {type(prob).__name__}, expected an lqempc.EconomicOCP")
+        if args.box is not None:
+            try:
+                prob = prob.replace(sample_box=args.box)
+            except ModelError as exc:
+                return fail(f"--box: {exc}")
+        paper, N, samples = False, args.N, args.samples
+    settings = StudySettings.make(quick=args.quick, workers=args.workers, N=N, samples=samples)
+    try:
+        rep = run_study(prob, out, settings, paper=paper, quiet=args.quiet, resume=args.resume,
+                        verbose=args.verbose)
+    except ModelError as exc:  # an unwritable folder found late, or --resume of another study
+        print(f"{cmd}: {exc}", file=sys.stderr)
+        return 2
+    return _finish(rep, args.out, paper)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -69,24 +69,32 @@ def plot_lq_errors(comparisons, ax=None, left_out: "dict | None" = None):
     return fig
 
 
-def plot_lq_trajectories(nl, lq, x_bar=None, u_bar=None, lam_bar=None, title: str = ""):
-    """LQ and nonlinear trajectories of ``x``, ``u``, ``λ`` overlaid for one ``x̂``."""
+def plot_lq_trajectories(nl, lq, x_bar=None, u_bar=None, lam_bar=None, title: str = "", *,
+                         x_names=None, u_names=None):
+    """LQ and nonlinear trajectories of ``x``, ``u``, ``λ`` overlaid for one ``x̂``.
+
+    Solid lines are the nonlinear OCP, dashed the LQ-OCP (same colour per
+    component); dotted grey lines are ``x̄``, ``ū``, ``λ̄``.
+    """
+    from matplotlib.ticker import MaxNLocator
+
     plt = _plt()
-    fig, axs = plt.subplots(1, 3, figsize=(11, 3.4))
+    nx, nu = nl.x.shape[1], nl.u.shape[1]
+    x_names = list(x_names or [f"x[{i}]" for i in range(nx)])
+    u_names = list(u_names or [f"u[{i}]" for i in range(nu)])
+    fig, axs = plt.subplots(1, 3, figsize=(12, 3.6))
     k = np.arange(nl.x.shape[0])
-    for i in range(nl.x.shape[1]):
-        axs[0].plot(k, nl.x[:, i], "-", label=rf"$x_{{{i + 1}}}$ nonlinear")
-        axs[0].plot(k, lq.x[:, i], "--", label=rf"$x_{{{i + 1}}}$ LQ")
-    for i in range(nl.u.shape[1]):
-        axs[1].step(k[:-1], nl.u[:, i], where="post", label=rf"$u_{{{i + 1}}}$ nonlinear")
-        axs[1].step(k[:-1], lq.u[:, i], "--", where="post", label=rf"$u_{{{i + 1}}}$ LQ")
-    for i in range(nl.lam.shape[1]):
-        axs[2].plot(k, nl.lam[:, i], "-", label=rf"$\lambda_{{{i + 1}}}$ nonlinear")
-        axs[2].plot(k, lq.lam[:, i], "--", label=rf"$\lambda_{{{i + 1}}}$ LQ")
-    for ax, bar in zip(axs, (x_bar, u_bar, lam_bar)):
+    groups = ((nl.x, lq.x, x_names, x_bar, k), (nl.u, lq.u, u_names, u_bar, k[:-1]),
+              (nl.lam, lq.lam, [f"λ of {n}" for n in x_names], lam_bar, k))
+    for ax, (a, b, names, bar, kk) in zip(axs, groups):
+        for i, name in enumerate(names):
+            c = f"C{i % 10}"
+            ax.plot(kk, a[:, i], "-", color=c, label=f"{name} nonlinear")
+            ax.plot(kk, b[:, i], "--", color=c, label=f"{name} LQ")
         if bar is not None:
-            for v in np.atleast_1d(bar):
-                ax.axhline(v, color="grey", lw=0.6, ls=":")
+            for j, v in enumerate(np.atleast_1d(bar)):
+                ax.axhline(v, color="grey", lw=0.8, ls=":", label="steady state" if j == 0 else None)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     for ax, name in zip(axs, (r"state $x_k$", r"input $u_k$", r"adjoint $\lambda_k$")):
         ax.set_xlabel("k")
         ax.set_ylabel(name)
@@ -161,46 +169,83 @@ def plot_adjoints(results: dict, lam_bar, u_bar, note: str = "", *, raw: bool = 
     return fig
 
 
-def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=("$x_A$", "$x_B$")):
-    """Figure 1 left: ``N_x̄⁰(x̂)`` over initial states; infeasible states marked."""
+def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=None, *, sampling: str = ""):
+    """Figure 1 left: the minimal horizon ``N_x̄⁰(x̂)`` of scheme (i) over initial states.
+
+    A discrete colour scale for the integer ``N``; states from which ``x̄`` is
+    not reachable within ``N_max`` are red crosses; the legend sits outside
+    the data.  One state: ``N`` against ``x̂`` with integer ticks.  More than
+    two states: the pairwise projections (up to three panels), each marker
+    one sample, with the sample count in the title.
+    """
+    from matplotlib.colors import BoundaryNorm
+    from matplotlib.ticker import MaxNLocator
+
     plt = _plt()
     pts = np.asarray(points, float)
     vals = np.array([np.nan if v is None else v for v in values], float)
-    fig, ax = plt.subplots(figsize=(5.2, 4.4))
+    nx = pts.shape[1]
+    labels = list(labels or [f"x[{i}]" for i in range(nx)])
     feas = np.isfinite(vals)
-    if pts.shape[1] == 1:  # one state: N against x̂
+    title = (rf"Scheme (i): minimal horizon, $|x_N-\bar x|_\infty \leq$ {tol:.0e}; "
+             f"{feas.sum()} of {len(vals)} states reach x̄")
+    if nx == 1:
+        fig, ax = plt.subplots(figsize=(6.4, 4.0))
         ax.plot(pts[feas, 0], vals[feas], "s", ms=5, label=r"$N^0_{\bar x}(\hat x)$")
-        ax.plot(pts[~feas, 0], np.full((~feas).sum(), N_max + 1), "x", c="red",
-                label=rf"infeasible for $N \leq {N_max}$")
-        ax.set_xlabel(r"$\hat x$")
+        ax.plot(pts[~feas, 0], np.full((~feas).sum(), N_max + 1), "x", c="red", ms=7,
+                label=rf"not reachable for $N \leq {N_max}$ (drawn at {N_max + 1})")
+        if x_bar is not None:
+            ax.axvline(x_bar[0], color="k", ls=":", lw=0.8, label=r"$\bar x$")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_xlabel(f"initial state {labels[0]}")
         ax.set_ylabel(r"$N^0_{\bar x}(\hat x)$")
-        ax.set_title(rf"Minimal horizon of scheme (i), $|x_N-\bar x|_\infty \leq {tol:.0e}$", fontsize=9)
-        ax.legend(fontsize=7)
+        ax.set_title(title, fontsize=9)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+        ax.grid(alpha=0.3)
         fig.tight_layout()
         return fig
-    if feas.any():
-        sc = ax.scatter(pts[feas, 0], pts[feas, 1], c=vals[feas], cmap="viridis", s=28, marker="s")
-        fig.colorbar(sc, ax=ax, label=r"$N^0_{\bar x}(\hat x)$")
-    if (~feas).any():
-        ax.scatter(pts[~feas, 0], pts[~feas, 1], marker="x", c="red", s=14,
-                   label=rf"infeasible for $N \leq {N_max}$")
-    if x_bar is not None:
-        ax.plot(*x_bar[:2], "k*", ms=10, label=r"$\bar x$")
-    ax.set_xlabel(labels[0])
-    ax.set_ylabel(labels[1])
-    ax.set_title(rf"Minimal horizon of scheme (i), $|x_N-\bar x|_\infty \leq {tol:.0e}$", fontsize=9)
-    ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
+    pairs = [(0, 1)] if nx == 2 else [(0, 1), (0, 2), (1, 2)]
+    fig, axs = plt.subplots(1, len(pairs), figsize=(5.0 * len(pairs) + 1.6, 4.4), squeeze=False)
+    axs = axs[0]
+    levels = np.unique(vals[feas]).astype(int) if feas.any() else np.array([0])
+    bounds = np.concatenate([levels - 0.5, [levels[-1] + 0.5]])
+    cmap = plt.get_cmap("viridis", max(len(levels), 2))
+    norm = BoundaryNorm(bounds, cmap.N)
+    sc = None
+    for ax, (i, j) in zip(axs, pairs):
+        if feas.any():
+            sc = ax.scatter(pts[feas, i], pts[feas, j], c=vals[feas], cmap=cmap, norm=norm, s=30, marker="s",
+                            edgecolors="none")
+        if (~feas).any():
+            ax.scatter(pts[~feas, i], pts[~feas, j], marker="x", c="red", s=16, lw=0.8,
+                       label=rf"not reachable for $N \leq {N_max}$")
+        if x_bar is not None:
+            ax.plot(x_bar[i], x_bar[j], "k*", ms=11, label=r"$\bar x$")
+        ax.set_xlabel(labels[i])
+        ax.set_ylabel(labels[j])
+        ax.grid(alpha=0.2)
+    if sc is not None:
+        cb = fig.colorbar(sc, ax=list(axs), ticks=levels, label=r"$N^0_{\bar x}(\hat x)$", pad=0.02)
+        cb.ax.tick_params(labelsize=7)
+    handles, labs = axs[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labs, fontsize=7, loc="lower center", ncol=len(handles), bbox_to_anchor=(0.45, 0.0))
+    note = f" — projections of {len(vals)} samples ({sampling})" if nx > 2 else ""
+    fig.suptitle(title + note, fontsize=9)
+    fig.subplots_adjust(bottom=0.2, top=0.88, right=0.86 if sc is not None else 0.97, wspace=0.3)
     return fig
 
 
 def plot_deviation_fit(N_values, deviations, fit=None, paper=(7.6e-2, 0.29)):
-    """Figure 1 right: eventual deviation ρ against N for scheme (ii)."""
+    """Figure 1 right: eventual deviation ρ against N for scheme (ii), integer ticks on N."""
+    from matplotlib.ticker import LogLocator, MaxNLocator
+
     plt = _plt()
     N = np.asarray(N_values, float)
     d = np.asarray(deviations, float)
-    fig, ax = plt.subplots(figsize=(5.2, 4.0))
-    ax.semilogy(N, d, "o", label=r"computed $\rho(N)$")
+    fig, ax = plt.subplots(figsize=(5.6, 4.0))
+    ok = np.isfinite(d) & (d > 0)
+    ax.semilogy(N[ok], d[ok], "o", label=r"computed $\rho(N)$")
     grid = np.linspace(N.min(), N.max(), 100)
     if fit is not None and np.isfinite(fit.get("c", np.nan)):
         ax.semilogy(grid, fit["c"] * np.exp(-fit["a"] * grid), "-",
@@ -208,6 +253,9 @@ def plot_deviation_fit(N_values, deviations, fit=None, paper=(7.6e-2, 0.29)):
     if paper is not None:
         ax.semilogy(grid, paper[0] * np.exp(-paper[1] * grid), "k--",
                     label=rf"paper ${paper[0]:.2g}\,e^{{-{paper[1]:.2f}N}}$")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.yaxis.set_major_locator(LogLocator(base=10, numticks=12))
+    ax.yaxis.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10) * 0.1, numticks=12))
     ax.set_xlabel("horizon N")
     ax.set_ylabel(r"eventual deviation $\rho = |x - \bar x|$")
     ax.set_title("Scheme (ii): practical stability")

@@ -86,9 +86,16 @@ def _bounds(bounds: object, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
         lb, ub = bounds  # type: ignore[misc]
     except (TypeError, ValueError) as exc:
         raise ModelError(f"{what} must be a pair (lb, ub), got {bounds!r}") from exc
-    # None on a side means "no bound" there
-    lb = np.full(n, -np.inf) if lb is None else _as_vector(lb, n, f"{what} lower bound")
-    ub = np.full(n, np.inf) if ub is None else _as_vector(ub, n, f"{what} upper bound")
+    # None on a side, or for one entry, means "no bound" there
+    def side(v, inf, name):
+        if v is None:
+            return np.full(n, inf)
+        if isinstance(v, (list, tuple)):
+            v = [inf if e is None else e for e in v]
+        return _as_vector(v, n, f"{what} {name} bound")
+
+    lb = side(lb, -np.inf, "lower")
+    ub = side(ub, np.inf, "upper")
     bad = np.nonzero(lb > ub)[0]
     if bad.size:
         raise ModelError(

@@ -65,6 +65,9 @@ def test_none_side_means_no_bound():
                           x_bounds=(None, [1.0]), u_bounds=([-2.0], None))
     assert prob.x_lb[0] == -np.inf and prob.x_ub[0] == 1.0
     assert prob.u_lb[0] == -2.0 and prob.u_ub[0] == np.inf
+    p2 = lq.EconomicOCP(lambda x, u: 0.5 * x + u[0], lambda x, u: x[0] ** 2 + u[0] ** 2, 2, 1,
+                        x_bounds=([0, None], [None, 4]))
+    assert p2.x_lb.tolist() == [0, -np.inf] and p2.x_ub.tolist() == [np.inf, 4]
 
 
 @pytest.mark.parametrize("argv", [[], ["analyze", "x.py:f", "--N", "0"], ["analyze", "x.py:f", "--N", "-2"],

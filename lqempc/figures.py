@@ -1,0 +1,113 @@
+"""The study's figures, drawn from the report's data (so a resumed study can draw them too)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from . import plotting
+
+__all__ = ["study_figures"]
+
+
+def _arr(v) -> np.ndarray:
+    return np.array([[np.nan if e is None else e for e in row] if isinstance(row, list) else
+                     (np.nan if row is None else row) for row in v], float)
+
+
+def _fig1_left(ctx, out):
+    rep, prob = ctx.rep, ctx.prob
+    mt = rep["min_time"]
+    samp = rep.get("sampling", {})
+    desc = f"{samp.get('kind', '')}, {samp.get('count', len(mt))} states"
+    return plotting.plot_min_time([d["x0"] for d in mt], [d["N"] for d in mt], ctx.settings.tol,
+                                  ctx.settings.N_max, ctx.ss.x, labels=prob.x_names, sampling=desc)
+
+
+def _fig1_right(ctx, out):
+    ii = ctx.rep["table1"]["ii"]
+    return plotting.plot_deviation_fit([d["N"] for d in ii["deviations"]],
+                                       [np.nan if d["rho"] is None else d["rho"] for d in ii["deviations"]],
+                                       ii["fit"], paper=(7.6e-2, 0.29) if ctx.paper else None)
+
+
+def _adjoints(ctx, out):
+    inv = ctx.rep["invariance"]
+    res = {s: SimpleNamespace(lam=_arr(d["lam"]), u=_arr(d["u"]), lam_canonical=_arr(d["lam_canonical"]))
+           for s, d in inv.items()}
+    for r in res.values():  # the canonical λ differs from the raw one only in scheme (i)
+        if np.allclose(r.lam, r.lam_canonical, equal_nan=True):
+            r.lam_canonical = r.lam
+    basis = ctx.rep.get("assumptions", {}).get("adjoint_observable", {}).get("data", {}).get(
+        "unobservable_basis", [])
+    note = ("scheme (i): λ is unique only modulo the unobservable subspace of (Aᵀ, Bᵀ), spanned by "
+            f"{', '.join(str(np.round(v, 3).tolist()) for v in np.asarray(basis))}; shown is the representative "
+            "whose component there equals λ̄'s") if len(basis) else ""
+    return plotting.plot_adjoints(res, ctx.ss.lam, ctx.ss.u, note=note, x_names=ctx.prob.x_names,
+                                  u_names=ctx.prob.u_names)
+
+
+def _lq_errors(ctx, out):
+    comps, left = [], {}
+    for s, d in ctx.rep["lq_vs_nl"].items():
+        if "not_computed" in d:
+            left[s] = d["not_computed"].split(":")[0]
+            continue
+        errors = {k: np.array([np.nan if e is None else e for e in v], float) for k, v in d["errors"].items()}
+        comps.append(SimpleNamespace(scheme=s, errors=errors, N=d["N"], radii=np.asarray(d["radii"], float),
+                                     order={k: np.nan if v is None else v for k, v in d["order"].items()},
+                                     unobservable_basis=np.ones((1, 1)) if d["mod_unobservable"] else None))
+        if all(not np.isfinite(v) for v in comps[-1].order.values()):
+            left[s] = f"errors at solver accuracy (largest {d['max_error']:.1e}): the LQ-OCP is the model"
+            comps.pop()
+    return plotting.plot_lq_errors(comps, left_out=left)
+
+
+def _lq_trajectories(ctx, out):
+    from .lq import linearize
+    from .ocp import ocp_solver
+    from .qp import lq_solver
+
+    prob, ss, st = ctx.prob, ctx.ss, ctx.settings
+    lo, hi = prob.finite_box()
+    span = np.where(np.isfinite(hi[:prob.nx] - lo[:prob.nx]), hi[:prob.nx] - lo[:prob.nx], 1.0)
+    x_tr = np.clip(ss.x + 0.15 * span * np.array([1.0] + [-1.0] * (prob.nx - 1)), prob.x_lb, prob.x_ub)
+    lqs = lq_solver(linearize(prob, ss), st.N, "iii", "clarabel").solve(x_tr)
+    nl = ocp_solver(prob, st.N, "iii", ss).solve(x_tr)
+    if not (lqs.success and nl.success):
+        raise RuntimeError(f"a solve failed (LQ: {lqs.status}, nonlinear: {nl.status})")
+    return plotting.plot_lq_trajectories(nl, lqs, ss.x, ss.u, ss.lam,
+                                         title=rf"scheme (iii), N = {st.N}, $\hat x$ = {np.round(x_tr, 3).tolist()}",
+                                         x_names=prob.x_names, u_names=prob.u_names)
+
+
+FIGURES = (("fig1_left", _fig1_left, ("min_time",)), ("fig1_right", _fig1_right, ("table1",)),
+           ("adjoints", _adjoints, ("invariance",)), ("lq_errors", _lq_errors, ("lq_vs_nl",)),
+           ("lq_trajectories", _lq_trajectories, ()))
+
+
+def study_figures(ctx) -> tuple[dict, dict]:
+    """Draw every figure whose data is in the report; returns ``(drawn, not_drawn)``.
+
+    ``drawn`` maps a name to its PNG file in ``ctx.out``; ``not_drawn`` maps
+    a name to the reason (missing data or the error).
+    """
+    import matplotlib.pyplot as plt
+
+    drawn, failed = {}, {}
+    for name, fn, needs in FIGURES:
+        missing = [k for k in needs if k not in ctx.rep]
+        if name == "fig1_right" and "ii" not in ctx.rep.get("table1", {}):
+            missing.append("table1.ii")
+        if missing:
+            failed[name] = f"no data ({', '.join(missing)} not computed)"
+            continue
+        try:
+            fig = fn(ctx, ctx.out)
+            fig.savefig(ctx.out / f"{name}.png", dpi=110)
+            plt.close(fig)
+            drawn[name] = f"{name}.png"
+        except Exception as exc:  # one failed figure does not stop the others
+            failed[name] = f"{type(exc).__name__}: {exc}"
+    return drawn, failed
