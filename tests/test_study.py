@@ -8,7 +8,6 @@ import subprocess
 import sys
 import time
 
-import pytest
 
 MODELS = str(pathlib.Path(__file__).parent / "data" / "hostile_models.py")
 
