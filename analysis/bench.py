@@ -1,6 +1,6 @@
 """Benchmarks of lqempc (a script, not a test).
 
-    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|all] [--repeats K]
+    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|reproduce|all] [--repeats K]
 
 Every ratio is measured side by side in one run; medians over ``--repeats``.
 """
@@ -175,9 +175,36 @@ def bench_models(repeats: int) -> None:
 X0_VDV = np.array([2.5, 1.0, 112.0, 110.0])
 
 
+def bench_reproduce(repeats: int) -> None:
+    """Wall and CPU time of the command-line studies, each in a fresh process (what a user waits for)."""
+    import os
+    import pathlib
+    import resource
+    import subprocess
+    import sys
+    import tempfile
+
+    models = pathlib.Path(__file__).resolve().parent.parent / "tests" / "data" / "hostile_models.py"
+    runs = [("reproduce", ["reproduce"]), ("reproduce --quick", ["reproduce", "--quick"]),
+            ("analyze 3-state tank", ["analyze", f"{models}:tank3"]),
+            ("analyze 3-state tank --quick", ["analyze", f"{models}:tank3", "--quick"])]
+    print(f"command-line studies on {os.cpu_count()} cores (fresh process each; wall and CPU seconds)")
+    print(f"{'command':<30} {'wall [s]':>9} {'CPU [s]':>8} {'rc':>3}")
+    for name, args in runs:
+        with tempfile.TemporaryDirectory() as d:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            r = subprocess.run([sys.executable, "-m", "lqempc.cli", *args, "--out", d, "--quiet"],
+                               capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        print(f"{name:<30} {wall:>9.1f} {cpu:>8.1f} {r.returncode:>3}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "models", "all"])
+    ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "models", "reproduce", "all"])
     ap.add_argument("--repeats", type=int, default=15)
     args = ap.parse_args()
     if args.section in ("ocp", "all"):
@@ -190,6 +217,8 @@ def main() -> None:
         bench_sweep(args.repeats)
     if args.section in ("models", "all"):
         bench_models(args.repeats)
+    if args.section in ("reproduce", "all"):
+        bench_reproduce(args.repeats)
 
 
 if __name__ == "__main__":

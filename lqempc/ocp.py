@@ -27,7 +27,7 @@ class OCPSolution:
     u : ndarray, shape (N, nu)
     lam : ndarray, shape (N+1, nx)
         Adjoints ``λ_0..λ_N``; ``λ_0`` multiplies ``x̂ - x_0`` and ``λ_{k+1}``
-        multiplies ``f(x_k,u_k) - x_{k+1}`` (DESIGN convention).
+        multiplies ``f(x_k,u_k) - x_{k+1}`` (README, "Multiplier convention").
     mu : ndarray, shape (N+1, ng)
         ``μ_k >= 0`` for the rows of ``g`` at ``k = 0..N``
         (order of :meth:`EconomicOCP.g_names`).
@@ -110,7 +110,7 @@ class _Layout:
         return X, U, uN
 
     def multipliers(self, lam_g: np.ndarray, lam_w: np.ndarray):
-        """Map CasADi's ``lam_g``, ``lam_x`` to ``(λ, μ, ν)`` of the DESIGN convention."""
+        """Map CasADi's ``lam_g``, ``lam_x`` to ``(λ, μ, ν)`` of lqempc's convention (module :mod:`lqempc.multipliers`)."""
         nx, nu, nh, N = self.nx, self.nu, self.nh, self.N
         lam_g = np.asarray(lam_g, float).reshape(-1)
         lam = np.vstack([lam_g[self.i_init], lam_g[self.i_dyn].reshape(N, nx)])
@@ -417,7 +417,7 @@ def solve_ocp(prob: EconomicOCP, x0, N: int, scheme, steady_state: Optional[Stea
     Notes
     -----
     The Euler–Lagrange equations (eq. NCO) hold at the solution in the
-    DESIGN sign convention:
+    sign convention of the README ("Multiplier convention"):
     ``λ_k = f_xᵀ λ_{k+1} + ℓ_x + g_xᵀ μ_k``,
     ``0 = f_uᵀ λ_{k+1} + ℓ_u + g_uᵀ μ_k`` for ``k < N`` and
     ``λ_N = ∇V_f(x_N) + g_xᵀ μ_N`` (ii, iii) or ``ν + g_xᵀ μ_N`` (i).

@@ -192,20 +192,22 @@ def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=Non
     if nx == 1:
         fig, ax = plt.subplots(figsize=(6.4, 4.0))
         ax.plot(pts[feas, 0], vals[feas], "s", ms=5, label=r"$N^0_{\bar x}(\hat x)$")
-        ax.plot(pts[~feas, 0], np.full((~feas).sum(), N_max + 1), "x", c="red", ms=7,
-                label=rf"not reachable for $N \leq {N_max}$ (drawn at {N_max + 1})")
+        if (~feas).any():
+            ax.plot(pts[~feas, 0], np.full((~feas).sum(), N_max + 1), "x", c="red", ms=7,
+                    label=rf"not reachable for $N \leq {N_max}$ (drawn at {N_max + 1})")
         if x_bar is not None:
             ax.axvline(x_bar[0], color="k", ls=":", lw=0.8, label=r"$\bar x$")
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel(f"initial state {labels[0]}")
         ax.set_ylabel(r"$N^0_{\bar x}(\hat x)$")
-        ax.set_title(title, fontsize=9)
+        ax.set_title(title, fontsize=8)
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
         ax.grid(alpha=0.3)
         fig.tight_layout()
         return fig
     pairs = [(0, 1)] if nx == 2 else [(0, 1), (0, 2), (1, 2)]
-    fig, axs = plt.subplots(1, len(pairs), figsize=(5.0 * len(pairs) + 1.6, 4.4), squeeze=False)
+    fig, axs = plt.subplots(1, len(pairs), figsize=(4.3 * len(pairs) + 1.4, 4.4), squeeze=False,
+                            layout="constrained")
     axs = axs[0]
     levels = np.unique(vals[feas]).astype(int) if feas.any() else np.array([0])
     bounds = np.concatenate([levels - 0.5, [levels[-1] + 0.5]])
@@ -229,10 +231,9 @@ def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=Non
         cb.ax.tick_params(labelsize=7)
     handles, labs = axs[0].get_legend_handles_labels()
     if handles:
-        fig.legend(handles, labs, fontsize=7, loc="lower center", ncol=len(handles), bbox_to_anchor=(0.45, 0.0))
-    note = f" — projections of {len(vals)} samples ({sampling})" if nx > 2 else ""
+        fig.legend(handles, labs, fontsize=7, loc="outside lower center", ncol=len(handles))
+    note = f"\npairwise projections of {len(vals)} samples ({sampling}); each marker is one sample" if nx > 2 else ""
     fig.suptitle(title + note, fontsize=9)
-    fig.subplots_adjust(bottom=0.2, top=0.88, right=0.86 if sc is not None else 0.97, wspace=0.3)
     return fig
 
 
@@ -248,8 +249,9 @@ def plot_deviation_fit(N_values, deviations, fit=None, paper=(7.6e-2, 0.29)):
     ax.semilogy(N[ok], d[ok], "o", label=r"computed $\rho(N)$")
     grid = np.linspace(N.min(), N.max(), 100)
     if fit is not None and np.isfinite(fit.get("c", np.nan)):
+        sign = "-" if fit["a"] >= 0 else "+"
         ax.semilogy(grid, fit["c"] * np.exp(-fit["a"] * grid), "-",
-                    label=rf"fit ${fit['c']:.2g}\,e^{{-{fit['a']:.2f}N}}$")
+                    label=rf"fit ${fit['c']:.2g}\,e^{{{sign}{abs(fit['a']):.2f}N}}$")
     if paper is not None:
         ax.semilogy(grid, paper[0] * np.exp(-paper[1] * grid), "k--",
                     label=rf"paper ${paper[0]:.2g}\,e^{{-{paper[1]:.2f}N}}$")

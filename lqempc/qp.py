@@ -302,7 +302,8 @@ def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, solver: str = "osqp",
     Returns
     -------
     OCPSolution
-        In absolute coordinates; ``λ``, ``μ`` in the DESIGN convention of the
+        In absolute coordinates; ``λ``, ``μ`` in lqempc's convention (``λ_{k+1}``
+        multiplies ``f(x_k,u_k) - x_{k+1}``, ``μ ≥ 0`` multiplies ``g ≤ 0``) of the
         (unrotated) LQ-OCP, ``cost`` its objective in deviation coordinates.
 
     Notes

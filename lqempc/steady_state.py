@@ -24,7 +24,8 @@ class SteadyState:
     x, u : ndarray
         Optimal steady state ``x̄`` and input ``ū``.
     lam : ndarray
-        ``λ̄``, multiplier of ``f(x, u) - x = 0`` (DESIGN convention).
+        ``λ̄``, multiplier of ``f(x, u) - x = 0`` in the Lagrangian
+        ``ℓ + λᵀ(f(x, u) - x) + μᵀg`` (README, "Multiplier convention").
     mu : ndarray
         ``μ̄ >= 0`` for the rows of ``g`` (see :meth:`EconomicOCP.g_names`).
     cost : float

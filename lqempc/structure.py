@@ -56,7 +56,7 @@ def euler_lagrange_residuals(prob: EconomicOCP, sol, scheme, x0, *, x_bar=None, 
     Notes
     -----
     Eq. NCO with the boundary conditions of eq. NCO_bnd, written with the
-    DESIGN convention (``λ_{k+1}`` multiplies ``f(x_k,u_k) - x_{k+1}``), so
+    multiplier convention of the README (``λ_{k+1}`` multiplies ``f(x_k,u_k) - x_{k+1}``), so
     the control condition pairs ``f_u`` with ``λ_{k+1}``.  Rows of ``g``
     belonging to ``x_0`` are excluded (``x_0`` is fixed) and at ``k = N`` the
     input rows refer to the auxiliary ``u_N`` (zero rows without ``h``).

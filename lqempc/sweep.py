@@ -95,6 +95,22 @@ def model_payload(prob: EconomicOCP) -> tuple[bytes, str]:
     return b, hashlib.sha256(b).hexdigest()
 
 
+class _ProgressLines:
+    """Off a terminal: a line ``desc: done/total samples`` on stderr every ``period`` seconds."""
+
+    def __init__(self, desc: str, total: int, done: int, enabled: bool, period: float = 10.0):
+        self.desc, self.total, self.done, self.enabled, self.period = desc, total, done, enabled, period
+        self.t0 = self.last = time.perf_counter()
+
+    def update(self, n: int) -> None:
+        self.done += n
+        now = time.perf_counter()
+        if self.enabled and now - self.last >= self.period:
+            self.last = now
+            print(f"    {self.desc or 'samples'}: {self.done}/{self.total} samples ({now - self.t0:.0f} s)",
+                  file=sys.__stderr__, flush=True)
+
+
 def run_tasks(fn, payloads: list, on_result, *, executor: Optional[Executor] = None, serial: bool = False,
               workers: Optional[int] = None, desc: str = "", total: Optional[int] = None, initial: int = 0,
               quiet: bool = False, weight=lambda p: 1) -> None:
@@ -107,14 +123,15 @@ def run_tasks(fn, payloads: list, on_result, *, executor: Optional[Executor] = N
     from tqdm.auto import tqdm
 
     total = sum(weight(p) for p in payloads) + initial if total is None else total
-    bar = tqdm(total=total, initial=initial, desc=desc, disable=quiet or not sys.stderr.isatty(),
-               leave=False)
+    tty = sys.__stderr__ is not None and sys.__stderr__.isatty()
+    bar = tqdm(total=total, initial=initial, desc=desc, disable=quiet or not tty, leave=False)
+    lines = _ProgressLines(desc, total, initial, enabled=not quiet and not tty)
     own = None
     try:
         if serial or not payloads:
             for p in payloads:
                 on_result(fn(p))
-                bar.update(weight(p))
+                bar.update(weight(p)); lines.update(weight(p))
         else:
             ex = executor
             if ex is None:
@@ -122,7 +139,7 @@ def run_tasks(fn, payloads: list, on_result, *, executor: Optional[Executor] = N
             futs = {ex.submit(fn, p): p for p in payloads}
             for f in as_completed(futs):
                 on_result(f.result())
-                bar.update(weight(futs[f]))
+                bar.update(weight(futs[f])); lines.update(weight(futs[f]))
     finally:
         bar.close()
         if own is not None:
