@@ -37,8 +37,10 @@ class QuadraticStorage:
     P : ndarray or None
         Storage matrix (``None`` when the SDP failed).
     margin : float
-        Smallest eigenvalue of ``W̃(P)`` (recomputed with numpy, not the SDP's
-        own value); ``> 0`` certifies local strict dissipativity.
+        Smallest eigenvalue of ``W̃(P)`` (recomputed with numpy, not the
+        solver's own value); ``> 0`` certifies local strict dissipativity.
+        The search is normalised by ``t <= 1``: values of 1 and more only say
+        "at least 1", and the SDP and the Riccati test may differ there.
     terminal_margin : float
         Smallest eigenvalue of ``P`` (terminal Hessian of the rotated QP).
     success : bool
@@ -97,7 +99,7 @@ def critical_cone_basis(lqa: LQApproximation, active) -> np.ndarray:
 
 
 def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float = 1e4,
-                      active=None) -> QuadraticStorage:
+                      active=None, method: str = "auto") -> QuadraticStorage:
     """Find ``P`` maximising the margin ``t`` with ``W̃(P) ⪰ t I`` (and ``P ⪰ 0``).
 
     Parameters
@@ -114,6 +116,14 @@ def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float 
         Rows of ``g`` active at the optimum (with strict complementarity):
         the LMI is imposed on their critical cone only, ``ZᵀW̃(P)Z ⪰ tI``
         with ``Z`` from :func:`critical_cone_basis`.
+    method : {"auto", "riccati", "sdp"}
+        ``"riccati"``: bisection on the margin with one DARE per step
+        (:mod:`lqempc.certificate`, ``O(n³)``); ``"sdp"``: cvxpy + Clarabel.
+        ``"auto"`` (default) uses the Riccati test where it applies (active
+        rows only on input bounds; with ``psd=True`` only when its ``P`` is
+        positive semidefinite) and the SDP otherwise.  With ``psd=True`` the
+        Riccati storage is taken at half the margin (better conditioned for
+        the rotated QP), so its ``margin`` is about half the largest one.
 
     Returns
     -------
@@ -127,10 +137,57 @@ def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float 
     numpy at the returned ``P``.  With ``P ⪰ 0`` the lower bound on ``P`` is
     redundant and left out.
     """
+    nx = lqa.nx
+    rows = tuple(int(i) for i in (active if active is not None else ()))
+    if method not in ("auto", "riccati", "sdp"):
+        from .exceptions import ModelError
+
+        raise ModelError(f"unknown method {method!r}: expected 'auto', 'riccati' or 'sdp'")
+    if method in ("auto", "riccati"):
+        st = _riccati(lqa, rows, psd, p_bound)
+        if st is not None or method == "riccati":
+            return st if st is not None else QuadraticStorage(
+                None, float("nan"), float("nan"), False, "the Riccati test does not apply or found no storage",
+                "DARE", rows, psd)
+    return _sdp(lqa, rows, psd, p_bound)
+
+
+def _riccati(lqa: LQApproximation, rows: tuple, psd: bool, p_bound: float) -> "QuadraticStorage | None":
+    """The O(n³) certificate of :mod:`lqempc.certificate`, or ``None`` where it does not apply."""
+    from .certificate import riccati_storage
+
+    nx, nu = lqa.nx, lqa.nu
+    r = np.asarray(rows, int)
+    if np.any((r < 2 * nx) | (r >= 2 * nx + 2 * nu)):
+        return None  # state or h rows in the cone: not a reduced system
+    fixed = set(((r - 2 * nx) % nu).tolist())
+    inputs = [j for j in range(nu) if j not in fixed]
+    res = riccati_storage(lqa, inputs=inputs, p_bound=p_bound)
+    if res is None:
+        return None
+    P, t = res
+    if psd and t > 0:
+        # a storage for the QP rotation: at half the margin the DARE solution is far better
+        # conditioned than at the margin itself, where it grows without bound
+        from .certificate import riccati_margin_at
+
+        keep = np.concatenate([np.arange(nx), nx + np.asarray(inputs, int)])
+        P = riccati_margin_at(lqa.A, lqa.B[:, inputs], lqa.W[np.ix_(keep, keep)], 0.5 * t)
+        if P is None:
+            return None
+    tmargin = float(np.linalg.eigvalsh(P).min())
+    if psd and tmargin < -1e-9 * max(1.0, float(np.abs(P).max())):
+        return None
+    Z = critical_cone_basis(lqa, rows)
+    Wv = Z.T @ rotation_hessian(lqa, P) @ Z
+    margin = float(np.linalg.eigvalsh(0.5 * (Wv + Wv.T)).min()) if Wv.size else float("inf")
+    return QuadraticStorage(P, margin, tmargin, True, "optimal", "DARE", rows, psd)
+
+
+def _sdp(lqa: LQApproximation, rows: tuple, psd: bool, p_bound: float) -> QuadraticStorage:
     import cvxpy as cp
 
     nx = lqa.nx
-    rows = tuple(int(i) for i in (active if active is not None else ()))
     Z = critical_cone_basis(lqa, rows)
     P = cp.Variable((nx, nx), symmetric=True)
     t = cp.Variable()

@@ -1,0 +1,108 @@
+"""The dissipativity margin in O(n³) per evaluation, by Riccati equations instead of an SDP.
+
+The storage SDP of :mod:`lqempc.dissipativity` maximises ``t`` subject to
+``W - tI + rot(P) ⪰ 0``.  For a fixed ``t`` that LMI is the dissipation
+inequality of the Kalman–Yakubovich–Popov lemma with the weights
+``W_t = W - tI = [[Q_t, S], [Sᵀ, R_t]]``: it is feasible when the discrete
+algebraic Riccati equation
+
+.. math:: X = Q_t + AᵀXA - (S + AᵀXB)(R_t + BᵀXB)^{-1}(Sᵀ + BᵀXA)
+
+has a stabilizing solution with ``R_t + BᵀXB ≻ 0``; then
+``W_t + rot(-X) = [[Q_t + AᵀXA - X, S + AᵀXB], [·, R_t + BᵀXB]] ⪰ 0``
+because its Schur complement vanishes, so ``P = -X`` is a storage with
+margin ``t``.  Bisection on ``t`` with one DARE per step
+(:func:`scipy.linalg.solve_discrete_are`, a QZ decomposition of the
+symplectic pencil, ``O(n³)``) gives the margin.  The existence of the
+stabilizing solution needs the uncontrollable modes inside the unit circle;
+where the DARE cannot decide (an uncontrollable mode on or outside it, a
+critical cone with state rows), :func:`lqempc.dissipativity.quadratic_storage`
+falls back to the SDP.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from .lq import LQApproximation
+
+__all__ = ["riccati_storage", "riccati_margin_at"]
+
+
+def _dare(A, B, W, t):
+    nx = A.shape[0]
+    Wt = W - t * np.eye(W.shape[0])
+    Q, S, R = Wt[:nx, :nx], Wt[:nx, nx:], Wt[nx:, nx:]
+    try:
+        with np.errstate(all="ignore"):
+            X = solve_discrete_are(A, B, Q, R, s=S)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if not np.all(np.isfinite(X)):
+        return None
+    X = 0.5 * (X + X.T)
+    G = R + B.T @ X @ B
+    if G.size and np.linalg.eigvalsh(0.5 * (G + G.T)).min() <= 0:
+        return None
+    # the certificate itself: W_t + rot(-X) ⪰ 0 (a DARE solver can return an X that is not one)
+    M = Wt + np.block([[A.T @ X @ A - X, A.T @ X @ B], [B.T @ X @ A, B.T @ X @ B]])
+    tol = 1e-9 * max(1.0, float(np.linalg.norm(Wt, 2)), float(np.abs(X).max(initial=0.0)))
+    if np.linalg.eigvalsh(0.5 * (M + M.T)).min() < -tol:
+        return None
+    return X
+
+
+def riccati_margin_at(A, B, W, t) -> Optional[np.ndarray]:
+    """``P = -X`` from the stabilizing DARE solution for ``W - tI``, or ``None`` when there is none."""
+    X = _dare(A, B, W, t)
+    return None if X is None else -X
+
+
+def riccati_storage(lqa: LQApproximation, *, inputs=None, t_max: float = 1.0, rtol: float = 1e-7,
+                    p_bound: float = 1e4):
+    """Largest ``t <= t_max`` with a storage ``P`` (symmetric) such that ``W̃(P) ⪰ tI``, by bisection.
+
+    Parameters
+    ----------
+    lqa : LQApproximation
+    inputs : sequence of int, optional
+        Keep only these inputs (a critical cone of active input bounds fixes
+        the others: ``Δu_j = 0``).
+    t_max : float
+        Cap of the margin (the SDP's normalisation ``t <= 1``).
+    rtol : float
+        Bisection tolerance relative to ``max(1, ‖W‖₂)``.
+    p_bound : float
+        A storage with entries above this is not accepted (the SDP's bound).
+
+    Returns
+    -------
+    (P, t) or None
+        ``None`` when even ``W - tI ≻ 0`` (very negative ``t``) gives no
+        stabilizing DARE solution: the Riccati test cannot decide.
+    """
+    nx = lqa.nx
+    keep = np.arange(lqa.nu) if inputs is None else np.asarray(list(inputs), int)
+    idx = np.concatenate([np.arange(nx), nx + keep])
+    A, B, W = lqa.A, lqa.B[:, keep], lqa.W[np.ix_(idx, idx)]
+    scale = max(1.0, float(np.linalg.norm(W, 2)))
+    ok = lambda P: P is not None and float(np.abs(P).max(initial=0.0)) <= p_bound
+    lo = -(scale + 1.0)
+    P_lo = riccati_margin_at(A, B, W, lo)
+    if not ok(P_lo):
+        return None
+    P_hi = riccati_margin_at(A, B, W, t_max)
+    if ok(P_hi):
+        return P_hi, t_max
+    hi = t_max
+    while hi - lo > rtol * scale:
+        mid = 0.5 * (lo + hi)
+        P = riccati_margin_at(A, B, W, mid)
+        if ok(P):
+            lo, P_lo = mid, P
+        else:
+            hi = mid
+    return P_lo, lo
