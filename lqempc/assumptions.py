@@ -16,7 +16,7 @@ from .lq import linearize
 from .problem import EconomicOCP, Scheme, check_horizon
 from .qp import lq_feedback
 from .steady_state import SteadyState, solve_steady_state
-from .systems import pbh_modes, unobservable_subspace
+from .systems import controllability_staircase, pbh_modes, unobservable_subspace
 
 __all__ = ["Check", "AssumptionReport", "check_assumptions", "ACTIVE_TOL"]
 
@@ -107,27 +107,46 @@ def _fmt_eig(e) -> str:
 
 
 def check_controllable(lqa) -> tuple[Check, Check]:
+    """Controllability from an orthogonal staircase (scale-aware margin), modes from the PBH test."""
     modes = pbh_modes(lqa.A, lqa.B)
-    bad = [m for m in modes if not m["controllable"]]
+    stair = controllability_staircase(lqa.A, lqa.B)
+    pbh_min = min(m["sigma_min"] for m in modes)
     data = {"modes": [{"eigenvalue": m["eigenvalue"], "sigma_min": m["sigma_min"],
-                       "controllable": m["controllable"], "left_vector": m["left_vector"]} for m in modes]}
-    try:  # second opinion (rank of the controllability matrix), for the record only
+                       "controllable": m["controllable"], "left_vector": m["left_vector"]} for m in modes],
+            "staircase": stair}
+    try:  # third opinion (rank of the controllability matrix), for the record only
         import control
 
         data["ctrb_rank"] = int(np.linalg.matrix_rank(control.ctrb(lqa.A, lqa.B)))
     except Exception:  # pragma: no cover
         pass
-    if not bad:
+    bad = [m for m in modes if not m["controllable"]]
+    n = lqa.nx
+    if stair["controllable"] and not bad:
         c = Check("controllable", True,
-                  f"(A, B) is controllable (n_x-step reachable): the PBH test passes at all {len(modes)} "
-                  f"eigenvalues (smallest σ_min {min(m['sigma_min'] for m in modes):.3g}).", data, "2(ii)")
+                  f"(A, B) is controllable (n_x-step reachable): the orthogonal staircase reaches all {n} "
+                  f"states (margin {stair['margin']:.3g} relative to ‖[A, B]‖), and the PBH test passes at all "
+                  f"{len(modes)} eigenvalues (smallest σ_min {pbh_min:.3g}).", data, "2(ii)")
+    elif stair["controllable"]:
+        bad = []  # the PBH verdict came from clustered eigenvalues, not from a missing direction
+        c = Check("controllable", True,
+                  f"(A, B) is weakly controllable: the orthogonal staircase reaches all {n} states with margin "
+                  f"{stair['margin']:.3g} (tolerance {stair['tolerance']:.1g}), while the PBH test at the computed "
+                  f"eigenvalues gives σ_min {pbh_min:.3g}: a small perturbation of (A, B) can make it uncontrollable.",
+                  data, "2(ii)")
     else:
         desc = "; ".join(f"λ = {_fmt_eig(m['eigenvalue'])} with left vector "
                          f"{np.round(np.real_if_close(m['left_vector']), 4).tolist()}" for m in bad)
-        c = Check("controllable", False, f"(A, B) is not controllable: uncontrollable mode(s) {desc}.",
-                  data, "2(ii)")
+        c = Check("controllable", False,
+                  f"(A, B) is not controllable: the controllable subspace has dimension {stair['dim']} of {n} "
+                  f"(orthogonal staircase, tolerance {stair['tolerance']:.1g})"
+                  + (f"; uncontrollable mode(s) {desc}." if bad else "."), data, "2(ii)")
     unstable = [m for m in bad if abs(m["eigenvalue"]) >= 1.0 - 1e-12]
-    if not bad:
+    if not stair["controllable"] and not bad:
+        s = Check("stabilizable", None,
+                  "inconclusive: the staircase finds a smaller controllable subspace, but the PBH test names no "
+                  "uncontrollable mode to locate.", data, "(2(ii))")
+    elif not bad:
         s = Check("stabilizable", True, "(A, B) is controllable, hence stabilizable.", data, "(2(ii))")
     elif not unstable:
         s = Check("stabilizable", True,

@@ -14,7 +14,6 @@ import json
 import os
 import platform
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
@@ -145,6 +144,7 @@ def run_study(prob: EconomicOCP, out: "str | Path", settings: Optional[StudySett
         When ``out`` cannot be written, or ``resume`` finds another study.
     """
     from .study import STAGES, StudyContext, check_writable, quiet_solvers, restore, run_stages, write_report
+    from .sweep import process_pool
 
     st = settings or StudySettings()
     out = Path(out)
@@ -163,7 +163,7 @@ def run_study(prob: EconomicOCP, out: "str | Path", settings: Optional[StudySett
     if paper:
         rep["paper"] = PAPER
     workers = st.workers or os.cpu_count() or 1
-    ex = ProcessPoolExecutor(workers)
+    ex = process_pool(workers)
     ctx = StudyContext(prob=prob, settings=st, out=out, paper=paper, quiet=quiet, executor=ex, rep=rep)
     try:
         write_report(ctx)

@@ -34,7 +34,7 @@ from .exceptions import ModelError
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
 from .steady_state import SteadyState, default_steady_state
 
-__all__ = ["HorizonStudy", "stabilizing_horizon", "grid_states", "sobol_states", "StudyStore",
+__all__ = ["HorizonStudy", "stabilizing_horizon", "grid_states", "sobol_states", "StudyStore", "process_pool",
            "fit_exponential", "run_tasks", "model_payload"]
 
 
@@ -95,6 +95,47 @@ def model_payload(prob: EconomicOCP) -> tuple[bytes, str]:
     return b, hashlib.sha256(b).hexdigest()
 
 
+def _exit_with_parent(parent: int) -> None:
+    """Pool-worker initializer: end this worker when the driver process dies.
+
+    On Linux the kernel sends SIGTERM when the parent dies (``PR_SET_PDEATHSIG``);
+    everywhere a daemon thread also checks every 0.5 s that the parent is still
+    the same process.  Without this, workers of a killed driver stay alive
+    blocked on the task queue.
+    """
+    import threading
+
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):  # not Linux: the thread below still does it
+        pass
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, daemon=True, name="lqempc-parent-watch").start()
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def process_pool(workers: Optional[int] = None) -> ProcessPoolExecutor:
+    """The default executor of sweeps: a process pool whose workers exit when the driver dies.
+
+    A Dask ``distributed`` client's executor manages its own workers: they
+    outlive a killed driver until the scheduler notices it is gone (its
+    heartbeat timeout), and a ``LocalCluster`` started by the driver dies
+    with it.
+    """
+    return ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1, initializer=_exit_with_parent,
+                               initargs=(os.getpid(),))
+
+
 class _ProgressLines:
     """Off a terminal: a line ``desc: done/total samples`` on stderr every ``period`` seconds."""
 
@@ -135,7 +176,7 @@ def run_tasks(fn, payloads: list, on_result, *, executor: Optional[Executor] = N
         else:
             ex = executor
             if ex is None:
-                own = ex = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1)
+                own = ex = process_pool(workers)
             futs = {ex.submit(fn, p): p for p in payloads}
             for f in as_completed(futs):
                 on_result(f.result())

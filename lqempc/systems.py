@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pbh_modes", "unobservable_subspace", "observable_mismatch", "canonical_adjoint"]
+__all__ = ["pbh_modes", "unobservable_subspace", "observable_mismatch", "canonical_adjoint",
+           "controllability_staircase"]
 
 
 def pbh_modes(A: np.ndarray, B: np.ndarray, rtol: float = 1e-8) -> list[dict]:
@@ -113,3 +114,60 @@ def canonical_adjoint(lam: np.ndarray, V: np.ndarray, lam_bar: np.ndarray) -> np
         return lam.copy()
     Pv = V @ V.T
     return lam - (lam - np.asarray(lam_bar, float)) @ Pv.T
+
+
+def controllability_staircase(A: np.ndarray, B: np.ndarray, rtol: float = 1e-12) -> dict:
+    """Dimension of the controllable subspace by an orthogonal staircase (block Arnoldi) reduction.
+
+    Parameters
+    ----------
+    A, B : ndarray
+    rtol : float
+        A new direction counts when its orthogonalised norm exceeds
+        ``rtol·max(1, ‖[A, B]‖₂)``.
+
+    Returns
+    -------
+    dict
+        ``dim`` (controllable subspace), ``controllable`` (``dim == n``),
+        ``margin`` (smallest singular value kept at any step, relative to
+        the scale: how close the staircase came to stopping), ``steps`` and
+        ``tolerance``.
+
+    Notes
+    -----
+    ``V_0 = orth(B)``, ``V_{j+1} = orth((I - ΠΠᵀ) A V_j)`` with ``Π`` the
+    basis so far, each step an SVD with the rank tolerance above (twice
+    orthogonalised).  Unlike the rank of ``[B, AB, …]``, whose columns scale
+    like ``|λ|^k``, every step is normalised; unlike the PBH test at computed
+    eigenvalues, it does not depend on how accurately clustered or defective
+    eigenvalues are computed.  Written by hand: neither SciPy nor
+    python-control (without slycot) offers a staircase form.
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    n = A.shape[0]
+    scale = max(1.0, float(np.linalg.norm(np.hstack([A, B]), 2)))
+    tol = rtol * scale
+
+    def orth(M):
+        if M.size == 0:
+            return np.zeros((n, 0)), np.zeros(0)
+        u, sv, _ = np.linalg.svd(M, full_matrices=False)
+        k = int((sv > tol).sum())
+        return u[:, :k], sv[:k]
+
+    basis, sv = orth(B)
+    kept = list(sv)
+    W, steps = basis, 0
+    while basis.shape[1] < n and W.shape[1]:
+        Z = A @ W
+        for _ in range(2):
+            Z = Z - basis @ (basis.T @ Z)
+        W, sv = orth(Z)
+        kept += list(sv)
+        basis = np.hstack([basis, W])
+        steps += 1
+    dim = basis.shape[1]
+    return {"dim": int(dim), "controllable": bool(dim == n), "steps": steps, "tolerance": tol,
+            "margin": float(min(kept) / scale) if kept else 0.0}

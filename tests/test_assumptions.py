@@ -222,3 +222,47 @@ def test_receding_horizon_undecided_with_active_constraints():
     c = r["lq_receding_horizon_stabilizing"]
     assert c.holds is None and "constraints are active" in c.detail
     assert "critical cone" in r["lq_ocp_convex"].detail
+
+
+def test_weakly_controllable_pair_is_not_a_false_no():
+    """A = diag(1, 1 + 1e-9), B = [1, 1]: controllable, but PBH's σ_min is about 7e-10."""
+    from lqempc.assumptions import check_controllable
+    from lqempc.lq import LQApproximation
+
+    A = np.diag([1.0, 1.0 + 1e-9]); B = np.array([[1.0], [1.0]])
+    z = np.zeros
+    lqa = LQApproximation(A=A, B=B, C=z((0, 2)), D=z((0, 1)), Q=np.eye(2), S=z((2, 1)), R=np.eye(1),
+                          q=z(2), r=z(1), g_bar=z(0), x_bar=z(2), u_bar=z(1), lam_bar=z(2), mu_bar=z(0))
+    assert not all(m["controllable"] for m in pbh_modes(A, B))  # the old, PBH-only verdict
+    c, s = check_controllable(lqa)
+    assert c.holds is True and "weakly controllable" in c.detail and s.holds is True
+
+
+@pytest.mark.parametrize("n_tanks", [8, 16])
+def test_chain_of_identical_reactors(n_tanks):
+    """Each tank's x_A + x_B is not actuated at the steady state (as in the paper's reactor):
+    the staircase finds an n_tanks-dimensional controllable subspace, stable modes outside it."""
+    from lqempc.systems import controllability_staircase
+
+    prob = lq.models.cstr_chain(n_tanks)
+    ss = lq.solve_steady_state(prob, n_starts=2)
+    lqa = lq.linearize(prob, ss)
+    st = controllability_staircase(lqa.A, lqa.B)
+    assert st["dim"] == n_tanks
+    r = check_assumptions(prob, steady_state=ss, N=5, compare=False)
+    assert r["controllable"].holds is False and f"dimension {n_tanks} of {2 * n_tanks}" in r["controllable"].detail
+    assert r["stabilizable"].holds is True
+
+
+def test_chain_of_controllable_subsystems():
+    """Identical 2-state subsystems in series, input into the first: controllable at nx = 32,
+    although the controllability matrix's numerical rank is far below 32."""
+    from lqempc.systems import controllability_staircase
+
+    As = np.array([[0.9, 0.2], [-0.1, 0.8]])
+    m = 16
+    A = np.kron(np.eye(m), As) + np.kron(np.eye(m, k=-1), 0.1 * np.eye(2))
+    B = np.zeros((2 * m, 1)); B[0] = 1.0
+    st = controllability_staircase(A, B)
+    assert st["controllable"] and st["margin"] > 1e-4
+    assert np.linalg.matrix_rank(np.hstack([np.linalg.matrix_power(A, k) @ B for k in range(2 * m)])) < 2 * m

@@ -148,3 +148,44 @@ def test_bad_initial_states(cstr, cstr_ss):
 def test_progress_bar_on_terminal_only(cstr, cstr_ss, states, capsys):
     lq.stabilizing_horizon(cstr, "iii", states[:1], (1,), steady_state=cstr_ss, serial=True)
     assert "scheme (iii)" not in capsys.readouterr().err  # stderr is not a terminal under pytest
+
+
+def test_pool_workers_die_with_their_driver(tmp_path):
+    """SIGKILL the driver of a default pool: its workers exit within seconds."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "driver.py"
+    script.write_text(
+        "import os, sys, time\n"
+        "from lqempc.sweep import process_pool\n"
+        "if __name__ == '__main__':\n"
+        "    ex = process_pool(2)\n"
+        "    futs = [ex.submit(time.sleep, 60) for _ in range(4)]\n"
+        "    time.sleep(1.0)\n"
+        "    print(' '.join(str(p) for p in ex._processes), flush=True)\n"
+        "    time.sleep(60)\n")
+    p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    pids = [int(v) for v in p.stdout.readline().split()]
+    assert len(pids) == 2
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+
+    def alive(pid):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        try:  # a zombie waiting for its reaper counts as gone
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().split()[2] != "Z"
+        except OSError:
+            return False
+
+    deadline = time.time() + 10
+    while time.time() < deadline and any(alive(q) for q in pids):
+        time.sleep(0.2)
+    assert not any(alive(q) for q in pids)

@@ -10,8 +10,8 @@ definite on the critical cone of its active bound.
 """
 
 from .continuous import bailey, van_de_vusse
-from .cstr import cstr
+from .cstr import cstr, cstr_chain
 from .examples import active_indefinite, bound_active, indefinite_storage, lq_example
 
 __all__ = ["cstr", "lq_example", "bound_active", "indefinite_storage", "active_indefinite",
-           "van_de_vusse", "bailey"]
+           "van_de_vusse", "bailey", "cstr_chain"]

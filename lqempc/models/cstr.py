@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..problem import EconomicOCP
 
-__all__ = ["cstr"]
+__all__ = ["cstr", "cstr_chain"]
 
 
 def cstr(h: float = 0.1) -> EconomicOCP:
@@ -54,3 +54,52 @@ def cstr(h: float = 0.1) -> EconomicOCP:
         x_bounds=([0.0, 0.0], [1.0, 1.0]), u_bounds=([0.0], [20.0]),
         name="cstr", x_names=("x_A", "x_B"), u_names=("u",),
     )
+
+
+def cstr_chain(n_tanks: int = 4, *, each_input: bool = False, h: float = 0.1) -> EconomicOCP:
+    """A chain of the paper's reactors in series: a model that scales (``nx = 2·n_tanks``).
+
+    Parameters
+    ----------
+    n_tanks : int
+        Number of reactors; tank ``k`` is fed by the outflow of tank ``k - 1``
+        (tank 0 by pure A).
+    each_input : bool
+        One flow rate per tank (``nu = n_tanks``) instead of one for the chain.
+    h : float
+        Euler step, as in :func:`cstr`.
+
+    Notes
+    -----
+    Tank ``k`` with inflow concentrations ``(a, b)`` (``(1, 0)`` for the first)
+    and flow ``u``: ``x_A⁺ = x_A + h(u(a - x_A)/10 - 1.2x_A)``,
+    ``x_B⁺ = x_B + h(u(b - x_B)/10 + 1.2x_A)``; cost
+    ``-2u x_B`` of the last tank plus ``0.5u + 0.1(u - 12)²`` per input.
+    With one input, the identical tanks make ``(A, B)`` only weakly
+    controllable (repeated eigenvalues), the case the controllability check
+    has to get right at scale.
+    """
+    import casadi as ca
+
+    n, nu = int(n_tanks), (int(n_tanks) if each_input else 1)
+    if n < 1:
+        from ..exceptions import ModelError
+
+        raise ModelError(f"n_tanks must be a positive integer, got {n_tanks!r}")
+
+    def dynamics(x, u):
+        out, a, b = [], 1.0, 0.0
+        for k in range(n):
+            xa, xb, uk = x[2 * k], x[2 * k + 1], u[k if each_input else 0]
+            out += [xa + h * (uk * (a - xa) / 10 - 1.2 * xa), xb + h * (uk * (b - xb) / 10 + 1.2 * xa)]
+            a, b = xa, xb
+        return ca.vertcat(*out)
+
+    def stage_cost(x, u):
+        last = u[nu - 1]
+        return -2 * last * x[2 * n - 1] + sum(0.5 * u[j] + 0.1 * (u[j] - 12) ** 2 for j in range(nu))
+
+    names = [f"{s}{k}" for k in range(n) for s in ("x_A", "x_B")]
+    return EconomicOCP(dynamics, stage_cost, 2 * n, nu, x_bounds=([0.0] * 2 * n, [1.0] * 2 * n),
+                       u_bounds=([0.0] * nu, [20.0] * nu), name=f"cstr-chain-{n}",
+                       x_names=names, u_names=[f"u{j}" for j in range(nu)])
