@@ -1,6 +1,6 @@
 """Benchmarks of lqempc (a script, not a test).
 
-    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|reproduce|all] [--repeats K]
+    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|reproduce|scale|all] [--repeats K]
 
 Every ratio is measured side by side in one run; medians over ``--repeats``.
 """
@@ -202,9 +202,92 @@ def bench_reproduce(repeats: int) -> None:
         print(f"{name:<30} {wall:>9.1f} {cpu:>8.1f} {r.returncode:>3}")
 
 
+def _exponent(ns, ts) -> float:
+    """Fitted growth exponent of ``ts`` against ``ns`` (log-log least squares)."""
+    ns, ts = np.asarray(ns, float), np.asarray(ts, float)
+    ok = ts > 0
+    return float(np.polyfit(np.log(ns[ok]), np.log(ts[ok]), 1)[0]) if ok.sum() >= 2 else float("nan")
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def bench_scale(repeats: int) -> None:
+    """The reactor chain (``models.cstr_chain``): how costs grow with nx and N, beside plain CasADi/Ipopt."""
+    import casadi as ca
+
+    from lqempc.dissipativity import quadratic_storage
+    from lqempc.qp import lq_feedback
+
+    print("\nStorage certificate (margin of local strict dissipativity), reactor chain, one input")
+    print(f"{'nx':>4} {'Riccati [s]':>12} {'SDP [s]':>9} {'margin (Riccati)':>17} {'margin (SDP)':>13}")
+    ns, tr = [], []
+    for n_t in (1, 4, 16, 32, 128):
+        prob = lq.models.cstr_chain(n_t)
+        ss = lq.solve_steady_state(prob, n_starts=2)
+        lqa = lq.linearize(prob, ss)
+        r, t_r = _timed(lambda: quadratic_storage(lqa, psd=False, method="riccati"))
+        if 2 * n_t <= 32:
+            d, t_d = _timed(lambda: quadratic_storage(lqa, psd=False, method="sdp"))
+            sdp = f"{t_d:>9.2f} {'':>17} {d.margin:>13.4g}"
+        else:
+            sdp = f"{'skipped':>9} {'':>17} {'':>13}"
+        ns.append(2 * n_t); tr.append(t_r)
+        print(f"{2 * n_t:>4} {t_r:>12.3f} " + sdp.replace(f"{'':>17}", f"{r.margin:>17.4g}"))
+    print(f"growth exponent of the Riccati certificate over nx: {_exponent(ns, tr):.2f}")
+
+    print("\nOCP build (N = 20 and nx = 8 over N) against a plain nlpsol build of the same OCP")
+    print(f"{'nx':>4} {'N':>4} {'OCPSolver [s]':>14} {'plain nlpsol [s]':>17} {'ratio':>6}")
+    for n_t, N in ((1, 20), (4, 20), (16, 20), (32, 20), (4, 100), (4, 400)):
+        prob = lq.models.cstr_chain(n_t)
+        ss = lq.solve_steady_state(prob, n_starts=2)
+        lqa = lq.linearize(prob, ss)
+        quadratic_storage(lqa)  # the storage is not part of the build here
+        _, t_l = _timed(lambda: lq.OCPSolver(prob, N, "iii", ss, storage=lq.storage_for(lqa)))
+        _, t_p = _timed(lambda: ca.nlpsol("p", "ipopt", _plain_nlp(prob, N, ss),
+                                          {"ipopt": {"print_level": 0}, "print_time": False}))
+        print(f"{2 * n_t:>4} {N:>4} {t_l:>14.2f} {t_p:>17.2f} {t_l / t_p:>6.1f}")
+
+    print("\nLQ feedback (Riccati) and LQ-QP set-up over N, nx = 8")
+    print(f"{'N':>5} {'lq_feedback [ms]':>17} {'LQOCPSolver set-up [ms]':>24}")
+    prob = lq.models.cstr_chain(4)
+    ss = lq.solve_steady_state(prob, n_starts=2)
+    lqa = lq.linearize(prob, ss)
+    Ns, tf, tq = (10, 50, 100, 200, 400), [], []
+    for N in Ns:
+        _, a = _timed(lambda: lq_feedback(lqa, N, "iii"))
+        _, b = _timed(lambda: LQOCPSolver(lqa, N, "iii", "osqp"))
+        tf.append(a); tq.append(b)
+        print(f"{N:>5} {1e3 * a:>17.2f} {1e3 * b:>24.2f}")
+    print(f"growth exponents over N: lq_feedback {_exponent(Ns, tf):.2f}, set-up {_exponent(Ns, tq):.2f}")
+
+    print("\ncompare_lq_nl (scheme iii) over N, nx = 8")
+    Ns, tc = (10, 50, 200), []
+    for N in Ns:
+        lq.clear_cache()
+        _, t = _timed(lambda: lq.compare_lq_nl(prob, N, "iii", steady_state=ss))
+        tc.append(t)
+        print(f"{N:>5} {t:>8.2f} s")
+    print(f"growth exponent over N: {_exponent(Ns, tc):.2f}")
+
+
+def _plain_nlp(prob, N, ss) -> dict:
+    """The scheme (iii) OCP written as a plain CasADi NLP (multiple shooting), for build-time comparison."""
+    import casadi as ca
+
+    X = [ca.SX.sym(f"x{k}", prob.nx) for k in range(N + 1)]
+    U = [ca.SX.sym(f"u{k}", prob.nu) for k in range(N)]
+    J = sum(prob.ell(X[k], U[k]) for k in range(N)) + ca.dot(ss.lam, X[N])
+    g = [X[k + 1] - prob.f(X[k], U[k]) for k in range(N)]
+    return {"x": ca.vertcat(*X, *U), "f": J, "g": ca.vertcat(*g)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "models", "reproduce", "all"])
+    ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "models", "reproduce", "scale", "all"])
     ap.add_argument("--repeats", type=int, default=15)
     args = ap.parse_args()
     if args.section in ("ocp", "all"):
@@ -219,6 +302,8 @@ def main() -> None:
         bench_models(args.repeats)
     if args.section in ("reproduce", "all"):
         bench_reproduce(args.repeats)
+    if args.section in ("scale", "all"):
+        bench_scale(args.repeats)
 
 
 if __name__ == "__main__":

@@ -88,9 +88,12 @@ def _steady_state(rep, paper):
     L = ["## Steady state", ""]
     if not ss or not ss.get("success"):
         return L + [_not_computed(rep, "steady state"), ""]
+    xn, un = rep.get("names", {}).get("x"), rep.get("names", {}).get("u")
+    xl = f"x̄ = ({', '.join(xn)})" if xn else "x̄"
+    ul = f"ū = ({', '.join(un)})" if un else "ū"
     L += ["| quantity | lqempc |" + (" paper |" if paper else ""), "|---|---|" + ("---|" if paper else ""),
-          f"| x̄ | {np.round(ss['x'], 8).tolist()} |" + (f" {PAPER['x_bar']} |" if paper else ""),
-          f"| ū | {np.round(ss['u'], 8).tolist()} |" + (f" {PAPER['u_bar']} |" if paper else ""),
+          f"| {xl} | {np.round(ss['x'], 8).tolist()} |" + (f" {PAPER['x_bar']} |" if paper else ""),
+          f"| {ul} | {np.round(ss['u'], 8).tolist()} |" + (f" {PAPER['u_bar']} |" if paper else ""),
           f"| λ̄ | {np.round(ss['lam'], 6).tolist()} |" + (f" {PAPER['lam_bar']} |" if paper else ""),
           "", f"Steady-state solve: {ss.get('message', '')}.", ""]
     if "lq" in rep:

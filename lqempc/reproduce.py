@@ -159,6 +159,7 @@ def run_study(prob: EconomicOCP, out: "str | Path", settings: Optional[StudySett
             f.unlink()
         rep, done = {"model": prob.name, "study": ident}, set()
     rep["versions"] = versions()
+    rep["names"] = {"x": list(prob.x_names), "u": list(prob.u_names)}
     rep["settings"] = {**st.to_dict(), "model": prob.name, "paper": paper}
     if paper:
         rep["paper"] = PAPER
