@@ -137,7 +137,6 @@ def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float 
     numpy at the returned ``P``.  With ``P ⪰ 0`` the lower bound on ``P`` is
     redundant and left out.
     """
-    nx = lqa.nx
     rows = tuple(int(i) for i in (active if active is not None else ()))
     if method not in ("auto", "riccati", "sdp"):
         from .exceptions import ModelError
