@@ -71,14 +71,40 @@ class LQComparison:
                 "excluded": self.excluded}
 
 
-def default_directions(nx: int) -> np.ndarray:
-    """Deterministic unit directions: ``±e_i`` and the normalised ``±(1, …, 1)``,
-    ``(1, -1, 1, …)``."""
-    d = [np.eye(nx)[i] * s for i in range(nx) for s in (1, -1)]
-    if nx > 1:
-        one = np.ones(nx) / np.sqrt(nx)
-        alt = np.array([(-1) ** i for i in range(nx)], float) / np.sqrt(nx)
-        d += [one, -one, alt, -alt]
+#: directions of the comparison beyond two states: a budget that does not grow with nx
+DIRECTION_BUDGET = 16
+#: coordinate axes included (both signs) before the Sobol points on the sphere
+AXES_CAP = 4
+
+
+def default_directions(nx: int, budget: int = DIRECTION_BUDGET, seed: int = 0) -> np.ndarray:
+    """Deterministic unit directions of the LQ-vs-nonlinear comparison.
+
+    Up to two states: ``±e_i`` and the normalised ``±(1, …, 1)``,
+    ``±(1, -1, …)`` (8 for ``nx = 2``).  Beyond, a fixed budget: ``±e_i`` for
+    the first :data:`AXES_CAP` states, then scrambled Sobol points mapped to
+    the sphere (normalised Gaussian quantiles) up to ``budget`` directions,
+    so that the number of solves does not grow with ``nx``.
+    """
+    if nx <= 2:
+        d = [np.eye(nx)[i] * s for i in range(nx) for s in (1, -1)]
+        if nx > 1:
+            one = np.ones(nx) / np.sqrt(nx)
+            alt = np.array([(-1) ** i for i in range(nx)], float) / np.sqrt(nx)
+            d += [one, -one, alt, -alt]
+        return np.array(d)
+    import warnings
+
+    from scipy.stats import norm, qmc
+
+    d = [np.eye(nx)[i] * s for i in range(min(nx, AXES_CAP)) for s in (1, -1)]
+    rest = max(0, int(budget) - len(d))
+    if rest:
+        with warnings.catch_warnings():  # the count need not be a power of 2
+            warnings.simplefilter("ignore", UserWarning)
+            pts = qmc.Sobol(d=nx, scramble=True, seed=seed).random(rest)
+        g = norm.ppf(np.clip(pts, 1e-12, 1 - 1e-12))
+        d += list(g / np.linalg.norm(g, axis=1, keepdims=True))
     return np.array(d)
 
 

@@ -49,3 +49,14 @@ def test_scheme_i_unreachable_direction_projected(cstr, cstr_ss):
 def test_lq_model_errors_vanish(lqex, lqex_ss):
     c = lq.compare_lq_nl(lqex, 6, "ii", steady_state=lqex_ss, radii=[1.0, 0.1])
     assert np.nanmax(c.errors["x"]) < 1e-6 and np.nanmax(c.errors["lam"]) < 1e-5
+
+
+def test_direction_budget_does_not_grow_with_nx():
+    from lqempc.compare import DIRECTION_BUDGET, default_directions
+
+    assert len(default_directions(2)) == 8  # the reactor's directions are unchanged
+    for nx in (3, 8, 64):
+        D = default_directions(nx)
+        assert D.shape == (DIRECTION_BUDGET, nx)
+        np.testing.assert_allclose(np.linalg.norm(D, axis=1), 1.0)
+        np.testing.assert_array_equal(D, default_directions(nx))  # deterministic
