@@ -37,7 +37,7 @@ from .multipliers import unrotate_adjoints
 from .ocp import OCPSolution
 from .problem import Scheme, as_scheme, check_horizon
 
-__all__ = ["LQOCPSolver", "solve_lq_ocp", "lq_solver", "lq_feedback", "SOLVERS"]
+__all__ = ["LQOCPSolver", "solve_lq_ocp", "lq_solver", "lq_feedback", "riccati_solution", "SOLVERS"]
 
 SOLVERS = ("osqp", "clarabel")
 
@@ -279,6 +279,66 @@ class LQOCPSolver:
         )
 
 
+def riccati_solution(lqa: LQApproximation, x0, N: int, scheme, *, tol: float = 1e-9) -> OCPSolution:
+    """The LQ-OCP's solution by the Riccati recursion, exact when no inequality is active.
+
+    Schemes (ii) and (iii) (their adjoints are unique).  The primal trajectory
+    follows the stage gains of :func:`lqempc.riccati.riccati_recursion`; the
+    adjoints the Euler–Lagrange equations ``λ_N = p_N``,
+    ``λ_k = Aᵀλ_{k+1} + QΔx_k + SΔu_k + q``.  Inactivity is certified: every
+    inequality row must hold with slack ``> tol·max(1, |bound|)``; otherwise
+    ``success=False`` with status ``"inequality active"`` (solve with OSQP or
+    Clarabel instead).  Not convex: ``SolverError``, as for the QP solvers.
+    """
+    from .riccati import riccati_recursion
+
+    s = as_scheme(scheme)
+    N = check_horizon(N)
+    if s is Scheme.TERMINAL_EQUALITY:
+        raise ModelError("the Riccati fast path covers schemes (ii) and (iii); use solver='osqp' or 'clarabel' for (i)")
+    x0 = np.asarray(x0, float).reshape(-1)
+    if x0.shape != (lqa.nx,) or not np.all(np.isfinite(x0)):
+        raise ModelError(f"x0 must be a finite vector of length {lqa.nx}, got {x0!r}")
+    t0 = time.perf_counter()
+    rr = riccati_recursion(lqa, N, s)
+    if not rr.strictly_convex:
+        from .convexity import lq_ocp_convexity
+
+        raise SolverError(f"{lq_ocp_convexity(lqa, N, s).describe()}: no Riccati solution", "not convex")
+    nx, nu = lqa.nx, lqa.nu
+    dX, dU = np.zeros((N + 1, nx)), np.zeros((N, nu))
+    dX[0] = x0 - lqa.x_bar
+    for k, (K, kk) in enumerate(rr.gains):
+        dU[k] = K @ dX[k] + kk
+        dX[k + 1] = lqa.A @ dX[k] + lqa.B @ dU[k]
+    PN, pN = lqa.terminal_cost(s)
+    lam = np.zeros((N + 1, nx))
+    lam[N] = PN @ dX[N] + pN
+    for k in range(N - 1, -1, -1):
+        lam[k] = lqa.A.T @ lam[k + 1] + lqa.Q @ dX[k] + lqa.S @ dU[k] + lqa.q
+    # inactivity certificate: all rows of g strictly satisfied at every stage (x_0 fixed, no u_N)
+    nxr, nur = 2 * nx, 2 * nu
+    G = dX[:-1] @ lqa.C.T + dU @ lqa.D.T + lqa.g_bar
+    G[0, :nxr] = -np.inf
+    GN = dX[-1] @ lqa.C[:nxr].T + lqa.g_bar[:nxr]
+    zvals = np.concatenate([lqa.x_bar, lqa.x_bar, lqa.u_bar, lqa.u_bar, np.zeros(lqa.h_rows)])
+    slack = tol * np.maximum(1.0, np.abs(zvals))
+    finite = np.isfinite(lqa.g_bar)
+    worst = max(float(np.max(np.where(finite, G + slack, -np.inf), initial=-np.inf)),
+                float(np.max(np.where(finite[:nxr], GN + slack[:nxr], -np.inf), initial=-np.inf)))
+    ok = worst < 0 and lqa.h_rows == 0
+    status = "solved" if ok else ("inequality active" if lqa.h_rows == 0 else "path constraints h")
+    W, w = lqa.W, lqa.w
+    dZ = np.hstack([dX[:-1], dU])
+    cost = float(0.5 * np.einsum("ki,ij,kj->", dZ, W, dZ) + (dZ @ w).sum() + 0.5 * dX[-1] @ PN @ dX[-1]
+                 + pN @ dX[-1])
+    msg = ("riccati: solved, no inequality active" if ok else
+           "riccati: an inequality is active (or the model has h); use solver='osqp' or 'clarabel'")
+    return OCPSolution(x=dX + lqa.x_bar, u=dU + lqa.u_bar, lam=lam, mu=np.zeros((N + 1, lqa.C.shape[0])),
+                       cost=cost, success=ok, status=status, message=msg, solver="riccati",
+                       solve_time=time.perf_counter() - t0, scheme=s)
+
+
 def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, solver: str = "osqp", *,
                  raise_on_failure: bool = False, storage: Optional[QuadraticStorage] = None,
                  **settings) -> OCPSolution:
@@ -293,7 +353,7 @@ def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, solver: str = "osqp",
     scheme : Scheme or {"i", "ii", "iii"}
         Terminal data ``P_N = V_f,xx = 0``; ``p_N = V_f,x`` is ``0`` for (ii),
         ``λ̄`` for (iii); (i) adds ``Δx_N = 0``.
-    solver : {"osqp", "clarabel"}
+    solver : {"osqp", "clarabel", "riccati"}
     raise_on_failure : bool
     storage : QuadraticStorage, optional
     **settings
@@ -318,7 +378,14 @@ def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, solver: str = "osqp",
 
     The :class:`LQOCPSolver` is set up once per ``(lqa, N, scheme, solver,
     settings)`` and found again on later calls (:func:`lq_solver`).
+    ``solver="riccati"`` is the exact fast path of :func:`riccati_solution`
+    (schemes ii/iii, certified only when no inequality is active).
     """
+    if solver == "riccati":
+        sol = riccati_solution(lqa, x0, N, scheme)
+        if not sol.success and raise_on_failure:
+            raise SolverError(f"LQ-OCP (N={N}) of {lqa.name}: {sol.message}", sol.status)
+        return sol
     return lq_solver(lqa, N, scheme, solver, storage=storage, settings=settings).solve(
         x0, raise_on_failure=raise_on_failure)
 

@@ -60,6 +60,8 @@ class RiccatiResult:
         minimiser only when ``strictly_convex``).
     tolerance : float
         Absolute threshold used for zero pivots.
+    gains : tuple of (ndarray, ndarray)
+        ``(K_k, k_k)`` of every stage, ``k = 0..N-1``: ``Δu_k = K_k Δx_k + k_k``.
     """
 
     scheme: Scheme
@@ -72,6 +74,7 @@ class RiccatiResult:
     K: np.ndarray
     k: np.ndarray
     tolerance: float
+    gains: tuple = ()
 
     @property
     def strictly_convex(self) -> bool:
@@ -155,6 +158,7 @@ def riccati_recursion(lqa: LQApproximation, N: int, scheme) -> RiccatiResult:
     pivots, n_neg, n_zero, dim = [], 0, 0, 0
     K = np.zeros((nu, nx))
     kff = np.zeros(nu)
+    gains = []
     for _ in range(N):
         if D.shape[0]:
             U1, U2, V1, T, sv = _split_range(D @ B, RANK_RTOL)
@@ -183,6 +187,8 @@ def riccati_recursion(lqa: LQApproximation, N: int, scheme) -> RiccatiResult:
         P = 0.5 * (P + P.T)
         p = gx + Hvx.T @ kv
         K, kff = K0 + T @ Kv, T @ kv
+        gains.append((K, kff))
         D = D_next
     return RiccatiResult(scheme=s, N=N, pivot_eigenvalues=tuple(reversed(pivots)), n_negative=n_neg,
-                         n_zero=n_zero, dim=dim, reach_constraints=D, K=K, k=kff, tolerance=tol)
+                         n_zero=n_zero, dim=dim, reach_constraints=D, K=K, k=kff, tolerance=tol,
+                         gains=tuple(reversed(gains)))

@@ -176,3 +176,31 @@ def test_riccati_feedback_equals_dense_kkt(lqex, lqex_ss, scheme, N):
         d = np.eye(lqa.nx)[i]
         _, U, _ = direct_kkt(lqa, lqa.x_bar + d, N, scheme)
         np.testing.assert_allclose(U[0] - U0[0], fb["K"] @ d, atol=1e-9)
+
+
+@pytest.mark.parametrize("scheme", ["ii", "iii"])
+@pytest.mark.parametrize("N", [3, 15, 60])
+def test_riccati_fast_path_equals_qp_solvers(cstr_lq, scheme, N):
+    x0 = np.array([0.46, 0.57])
+    fast = lq.solve_lq_ocp(cstr_lq, x0, N, scheme, solver="riccati")
+    assert fast.success and fast.solver == "riccati"
+    for s in SOLVERS:
+        ref = lq.solve_lq_ocp(cstr_lq, x0, N, scheme, solver=s)
+        assert ref.success and np.all(ref.mu < 1e-8)
+        np.testing.assert_allclose(fast.x, ref.x, atol=TOL[s])
+        np.testing.assert_allclose(fast.u, ref.u, atol=TOL[s] * 10)
+        np.testing.assert_allclose(fast.lam, ref.lam, atol=TOL[s] * 1e3, rtol=1e-7)
+    res = euler_lagrange_residuals(lq.lq_model(cstr_lq), fast, scheme, x0, lam_bar=cstr_lq.lam_bar)
+    assert max_residual(res) < 1e-9
+
+
+def test_riccati_fast_path_certifies_inactivity(cstr_lq):
+    """From x̂ = (0, 0) the LQ solution hits a bound: the fast path says so."""
+    sol = lq.solve_lq_ocp(cstr_lq, [0.0, 0.0], 10, "iii", solver="riccati")
+    qp = lq.solve_lq_ocp(cstr_lq, [0.0, 0.0], 10, "iii", solver="clarabel")
+    assert qp.success and qp.mu.max() > 1e-6  # a bound is active in the true solution
+    assert not sol.success and sol.status == "inequality active"
+    with pytest.raises(lq.SolverError, match="inequality is active"):
+        lq.solve_lq_ocp(cstr_lq, [0.0, 0.0], 10, "iii", solver="riccati", raise_on_failure=True)
+    with pytest.raises(lq.ModelError, match="schemes \\(ii\\) and \\(iii\\)"):
+        lq.solve_lq_ocp(cstr_lq, [0.45, 0.55], 10, "i", solver="riccati")
