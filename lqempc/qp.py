@@ -317,7 +317,7 @@ def riccati_solution(lqa: LQApproximation, x0, N: int, scheme, *, tol: float = 1
     for k in range(N - 1, -1, -1):
         lam[k] = lqa.A.T @ lam[k + 1] + lqa.Q @ dX[k] + lqa.S @ dU[k] + lqa.q
     # inactivity certificate: all rows of g strictly satisfied at every stage (x_0 fixed, no u_N)
-    nxr, nur = 2 * nx, 2 * nu
+    nxr = 2 * nx
     G = dX[:-1] @ lqa.C.T + dU @ lqa.D.T + lqa.g_bar
     G[0, :nxr] = -np.inf
     GN = dX[-1] @ lqa.C[:nxr].T + lqa.g_bar[:nxr]
