@@ -62,7 +62,7 @@ class StudySettings:
         """
         s = cls(quick=quick, workers=workers, samples=samples)
         if quick:
-            s.grid, s.N_max, s.tol_sweep, s.sobol, s.cl_states_i = 11, 20, (1e-2,), 16, 10
+            s.grid, s.N_max, s.tol_sweep, s.sobol, s.cl_states_i = 11, 20, (1e-2,), 16, 5
             s.N_ii, s.N_iii, s.n_states, s.steps, s.radii = tuple(range(1, 9)), (1, 2), 2, 300, 5
         if N is not None:
             s.N = int(N)

@@ -296,7 +296,7 @@ def stage_closed_loops_i(ctx: StudyContext) -> None:
     N_i = max(d["N"] for d in feas)
     feas = sorted(feas, key=lambda d: -d["N"])[:st.cl_states_i]  # the hardest states first
     X = np.array([d["x0"] for d in feas])
-    Ns = tuple(sorted({max(1, N_i - 1), N_i}))
+    Ns = (N_i,) if st.quick else tuple(sorted({max(1, N_i - 1), N_i}))  # quick: the minimal horizon only
     hs = stabilizing_horizon(ctx.prob, "i", X, Ns, steady_state=ctx.ss, executor=ctx.executor, steps=st.steps,
                              fixed_point_tol=st.fixed_point_tol, quiet=ctx.quiet, store=_store(ctx, "i"))
     t1["i"] = {"N_min": N_i, "deviation": hs.deviation(N_i),

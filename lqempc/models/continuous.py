@@ -113,7 +113,11 @@ def bailey(h: float = 0.2, *, method: str = "collocation", steps: int = 1) -> Ec
         Discretisation (:meth:`EconomicOCP.from_ode`).  The kinetics are stiff
         (rate constants up to about 10³), so the default is Radau IIA
         collocation of degree 3; explicit RK4 with ``h = 0.5`` and 4 steps is
-        unstable and finds a spurious fixed point.
+        unstable and finds a spurious fixed point.  The price: the map has
+        about 9 000 SX operations (four Newton steps on the collocation
+        equations), so an OCP of horizon 10 takes about 4 s to build and 0.7 s
+        to solve, and the full ``lqempc analyze`` study of this model takes
+        many minutes on two cores.
 
     Returns
     -------
