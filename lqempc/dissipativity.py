@@ -120,8 +120,9 @@ def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float 
         ``"riccati"``: bisection on the margin with one DARE per step
         (:mod:`lqempc.certificate`, ``O(n³)``); ``"sdp"``: cvxpy + Clarabel.
         ``"auto"`` (default) uses the Riccati test where it applies (active
-        rows only on input bounds; with ``psd=True`` only when its ``P`` is
-        positive semidefinite) and the SDP otherwise.  With ``psd=True`` the
+        rows only on input bounds; with ``psd=True`` only above
+        :data:`SDP_PSD_MAX_NX` states and when its ``P`` is positive
+        semidefinite) and the SDP otherwise.  With ``psd=True`` the
         Riccati storage is taken at half the margin (better conditioned for
         the rotated QP), so its ``margin`` is about half the largest one.
 
@@ -142,13 +143,19 @@ def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float 
         from .exceptions import ModelError
 
         raise ModelError(f"unknown method {method!r}: expected 'auto', 'riccati' or 'sdp'")
-    if method in ("auto", "riccati"):
+    if method == "riccati" or (method == "auto" and (not psd or lqa.nx > SDP_PSD_MAX_NX)):
         st = _riccati(lqa, rows, psd, p_bound)
         if st is not None or method == "riccati":
             return st if st is not None else QuadraticStorage(
                 None, float("nan"), float("nan"), False, "the Riccati test does not apply or found no storage",
                 "DARE", rows, psd)
     return _sdp(lqa, rows, psd, p_bound)
+
+
+#: with ``psd=True`` (a storage for the rotated QP and SQP), "auto" keeps the SDP up to this many
+#: states: its maximal-margin ``P`` conditions OSQP far better (reactor, x̂ = 0: 1 900 iterations
+#: against 27 400 with the Riccati storage at half the margin), and it is cheap there
+SDP_PSD_MAX_NX = 16
 
 
 def _riccati(lqa: LQApproximation, rows: tuple, psd: bool, p_bound: float) -> "QuadraticStorage | None":
