@@ -43,7 +43,7 @@ from .exceptions import SolverError
 from .lq import LQApproximation
 from .problem import Scheme
 
-__all__ = ["Convexification", "convexify", "KINDS"]
+__all__ = ["Convexification", "convexify", "stage_hessians", "KINDS"]
 
 KINDS = ("rotation", "augmented-lagrangian", "critical-cone")
 #: PSD tolerance on the verified Hessian blocks, relative to max(1, ‖W‖₂)
@@ -141,6 +141,28 @@ def _finsler_rho(lqa, N, scheme) -> Optional[float]:
     return None
 
 
+def stage_hessians(lqa: LQApproximation, P: np.ndarray, f: float = 0.0, rho0: float = 0.0,
+                   active=()) -> tuple[np.ndarray, np.ndarray]:
+    """Stage Hessians ``(W_0, W_k)`` of the rotated QP, with the critical-cone terms when ``f > 0``.
+
+    ``W_k = W̃(P) + f ĈᵀĈ`` (``Ĉ`` the active rows of ``[C D]``); stage 0 has
+    no state-bound rows (``x_0`` is fixed) and gets ``ρ₀`` on its ``x``
+    block instead.  The one place where these blocks are built, for their
+    verification here and for the assembly in :class:`lqempc.qp.LQOCPSolver`.
+    """
+    nx = lqa.nx
+    Wk = rotation_hessian(lqa, P)
+    W0 = Wk.copy()
+    if f:
+        act = np.asarray(active, int)
+        Ch = np.hstack([lqa.C, lqa.D])[act]
+        Ch0 = Ch[act >= 2 * nx]  # x_0 is fixed: no state-bound rows at k = 0
+        Wk = Wk + f * Ch.T @ Ch
+        W0 = W0 + f * Ch0.T @ Ch0
+        W0[:nx, :nx] += rho0 * np.eye(nx)
+    return W0, Wk
+
+
 def _critical_cone(lqa, N, scheme) -> Optional[tuple]:
     """``(storage, f, ρ₀)`` making every stage block of the cone-augmented rotation PSD."""
     act = lqa.active_rows()
@@ -150,20 +172,15 @@ def _critical_cone(lqa, N, scheme) -> Optional[tuple]:
     st = storage_for(lqa, psd=not te, active=act)
     if not st.success or st.P is None or st.margin <= 0:
         return None
-    nx, nu = lqa.nx, lqa.nu
-    Wt = rotation_hessian(lqa, st.P)
-    Ch = np.hstack([lqa.C, lqa.D])[act]
-    Ch0 = Ch[act >= 2 * nx]  # x_0 is fixed: no state-bound rows at k = 0
-    E0 = np.diag(np.r_[np.ones(nx), np.zeros(nu)])
     tol = PSD_RTOL * _scale(lqa)
     s = _scale(lqa)
     for j in range(13):
         f = s * 10.0 ** j
-        if not _psd(Wt + f * Ch.T @ Ch, tol):
+        if not _psd(stage_hessians(lqa, st.P, f, 0.0, act)[1], tol):
             continue
         for i in range(13):
             rho0 = s * 10.0 ** i
-            if _psd(Wt + f * Ch0.T @ Ch0 + rho0 * E0, tol):
+            if _psd(stage_hessians(lqa, st.P, f, rho0, act)[0], tol):
                 return st, f, rho0
         return None
     return None

@@ -28,9 +28,9 @@ from typing import Optional
 import numpy as np
 import scipy.sparse as sp
 
-from .convexify import convexify
+from .convexify import convexify, stage_hessians
 from .convexity import equality_qp_data, stage_permutation
-from .dissipativity import QuadraticStorage, rotation_hessian
+from .dissipativity import QuadraticStorage
 from .exceptions import ModelError, SolverError
 from .lq import LQApproximation
 from .multipliers import unrotate_adjoints
@@ -93,16 +93,8 @@ class LQOCPSolver:
         nx, nu, nX, nU, nv, aux = self._dims
         te = self.scheme is Scheme.TERMINAL_EQUALITY
         PN, _ = lqa.terminal_cost(self.scheme)
-        Ws = rotation_hessian(lqa, cv.P)
-        W0 = Ws.copy()
+        W0, Ws = stage_hessians(lqa, cv.P, cv.f, cv.rho0, cv.active_rows)
         HN = PN + (0 * cv.P if te else cv.P)  # x_N = x̄ is fixed in (i): the constant term is dropped
-        if cv.kind == "critical-cone":
-            act = np.asarray(cv.active_rows, int)
-            Ch = np.hstack([lqa.C, lqa.D])[act]
-            Ch0 = Ch[act >= 2 * nx]
-            Ws = Ws + cv.f * Ch.T @ Ch
-            W0 = W0 + cv.f * Ch0.T @ Ch0
-            W0[:nx, :nx] += cv.rho0 * np.eye(nx)
         blocks = [W0] + [Ws] * (N - 1) + [HN] + ([np.zeros((nu, nu))] if aux else [])
         Hs = sp.block_diag(blocks, format="csr")
         perm = np.concatenate([stage_permutation(nx, nu, N), np.arange(nX + nU, nv)])

@@ -150,16 +150,9 @@ def run_stages(ctx: StudyContext, stages, done: "set | None" = None) -> dict:
 
 
 # -- sampling ---------------------------------------------------------------------------
-def study_states(ctx: StudyContext) -> tuple[np.ndarray, dict]:
-    """Initial states of the horizon study: a grid up to ``nx = 2``, scrambled Sobol beyond.
-
-    The box is the state bounds, the model's ``sample_box`` (or the study's
-    ``box``) where they are infinite, and ``x̄ ± 1`` as a last resort (said
-    in the returned description).
-    """
-    from .sweep import grid_states, sobol_states
-
-    prob, st = ctx.prob, ctx.settings
+def _state_box(ctx: StudyContext) -> tuple[np.ndarray, np.ndarray, str]:
+    """The sampling box of the states: bounds, the model's ``sample_box``, else ``x̄ ± 1`` (said)."""
+    prob = ctx.prob
     lo, hi = prob.finite_box()
     lo, hi = lo[:prob.nx], hi[:prob.nx]
     note = "state bounds" + (" and sample box" if np.any(np.isfinite(prob._box[0][:prob.nx])) else "")
@@ -167,6 +160,18 @@ def study_states(ctx: StudyContext) -> tuple[np.ndarray, dict]:
         lo = np.where(np.isfinite(lo), lo, ctx.ss.x - 1.0)
         hi = np.where(np.isfinite(hi), hi, ctx.ss.x + 1.0)
         note += "; x̄ ± 1 where a state has neither (pass --box)"
+    return lo, hi, note
+
+
+def study_states(ctx: StudyContext) -> tuple[np.ndarray, dict]:
+    """Initial states of the horizon study: a grid up to ``nx = 2``, scrambled Sobol beyond.
+
+    The box is that of :func:`_state_box`.
+    """
+    from .sweep import grid_states, sobol_states
+
+    prob, st = ctx.prob, ctx.settings
+    lo, hi, note = _state_box(ctx)
     if prob.nx <= 2:
         n = st.grid if st.samples is None else max(2, int(round(st.samples ** (1.0 / prob.nx))))
         G = grid_states(prob, n, lb=lo, ub=hi)
@@ -308,8 +313,7 @@ def stage_closed_loops_i(ctx: StudyContext) -> None:
 def _x0_cl(ctx) -> np.ndarray:
     from .sweep import sobol_states
 
-    G, desc = study_states(ctx)
-    lo, hi = np.array(desc["box"][0]), np.array(desc["box"][1])
+    lo, hi, _ = _state_box(ctx)
     return sobol_states(ctx.prob, ctx.settings.n_states, seed=ctx.settings.seed, lb=lo, ub=hi)
 
 
