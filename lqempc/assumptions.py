@@ -26,7 +26,18 @@ ACTIVE_TOL = 1e-6
 
 @dataclass(frozen=True)
 class Check:
-    """One assumption check: ``holds`` is True, False or None (inconclusive)."""
+    """One assumption check: ``holds`` is True, False or None (inconclusive).
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> rep = lq.check_assumptions(lq.models.cstr(), N=5, compare=False)
+    >>> chk = rep["stabilizable"]
+    >>> chk.holds, chk.assumption
+    (True, '(2(ii))')
+    >>> print(chk.detail)
+    every uncontrollable mode lies strictly inside the unit circle (largest |λ| = 0.88).
+    """
 
     name: str
     holds: Optional[bool]
@@ -40,7 +51,18 @@ class Check:
 
 
 class AssumptionReport(dict):
-    """Mapping from check name to :class:`Check`; ``str()`` is a readable table."""
+    """Mapping from check name to :class:`Check`; ``str()`` is a readable table.
+
+    Examples
+    --------
+    >>> import json
+    >>> import lqempc as lq
+    >>> rep = lq.check_assumptions(lq.models.cstr(), N=5, compare=False)
+    >>> rep["controllable"].holds, rep["local_strict_dissipativity"].holds
+    (False, True)
+    >>> json.loads(rep.to_json())["checks"]["adjoint_observable"]["holds"]
+    False
+    """
 
     def __init__(self, checks, model: str = "", N: int = 0):
         super().__init__((c.name, c) for c in checks)
@@ -365,7 +387,7 @@ def check_second_order(prob, ss, lqa, N: int, comparisons: Optional[dict] = None
 
 def check_assumptions(prob: EconomicOCP, steady_state: Optional[SteadyState] = None, N: int = 10, *,
                       compare: bool = True, n_samples: int = 2048, sample_box=None) -> AssumptionReport:
-    """Check the paper's assumptions numerically.
+    r"""Check the paper's assumptions numerically.
 
     Parameters
     ----------
@@ -395,11 +417,33 @@ def check_assumptions(prob: EconomicOCP, steady_state: Optional[SteadyState] = N
 
     Notes
     -----
-    Strict dissipativity (Definition 1) with a storage ``S`` is equivalent to
-    the rotated stage cost ``ℓ̃ = ℓ - ℓ̄ + S(x) - S(f(x,u))`` being bounded below
-    by ``α(|z - z̄|)``.  With ``S(x) = -λ̄ᵀx`` (lqempc's sign of ``λ``),
-    ``ℓ̃ = L̄(z, λ̄) - ℓ̄`` has Hessian ``W`` at ``z̄``; adding ``½ΔxᵀPΔx`` gives
-    ``W̃(P)``, so ``W̃(P) ≻ 0`` is the local (second-order) certificate.
+    Strict dissipativity (Definition 1) with a storage :math:`S` is equivalent
+    to the rotated stage cost
+
+    .. math:: \tilde\ell(z) = \ell(z) - \ell(\bar z) + S(x) - S(f(x,u)) \ge \alpha(|z - \bar z|).
+
+    With :math:`S(x) = -\bar\lambda^\top x` (lqempc's sign of :math:`\lambda`),
+    :math:`\tilde\ell = \bar L(z, \bar\lambda) - \bar\ell` has Hessian
+    :math:`W` at :math:`\bar z`; adding :math:`\tfrac12 \Delta x^\top P \Delta x`
+    gives :math:`\tilde W(P)`, so :math:`\tilde W(P) \succ 0` is the local
+    (second-order) certificate.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> rep = lq.check_assumptions(lq.models.cstr(), N=5, compare=False)
+    >>> for name, chk in rep.items():
+    ...     print(f"{name:32s} {chk.holds}")
+    multiplier_unique                True
+    steady_state_interior            True
+    controllable                     False
+    stabilizable                     True
+    strict_complementarity           True
+    adjoint_observable               False
+    local_strict_dissipativity       True
+    sampled_strict_dissipativity     True
+    lq_ocp_convex                    True
+    lq_receding_horizon_stabilizing  True
     """
     N = check_horizon(N)
     if steady_state is None:

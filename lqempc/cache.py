@@ -55,7 +55,17 @@ def cached(owner: Any, key: Hashable, build: Callable[[], Any], kind: str) -> An
 
 
 def clear_cache() -> None:
-    """Drop every cached solver and steady state (the build counts stay)."""
+    """Drop every cached solver and steady state (the build counts stay).
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> a = lq.ocp_solver(prob, 5, "ii")
+    >>> lq.clear_cache()
+    >>> lq.ocp_solver(prob, 5, "ii") is a
+    False
+    """
     _STORE.clear()
 
 

@@ -40,6 +40,13 @@ class ClosedLoop:
         Wall time of each OCP solve.
     scheme : Scheme
     N : int
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> cl = lq.simulate_closed_loop(lq.models.cstr(), [0.3, 0.6], 10, "iii", 30)
+    >>> cl.success, cl.steps, cl.x.shape
+    (True, 30, (31, 2))
     """
 
     x: np.ndarray
@@ -96,6 +103,18 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int,
     -------
     ClosedLoop
         A failed OCP ends the run with ``success=False`` and ``failed_step``.
+
+    Examples
+    --------
+    Scheme (iii) drives the reactor to ``x̄`` (the uncontrollable mode
+    contracts by 0.88 per step), scheme (ii) to an offset:
+
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> a = lq.simulate_closed_loop(prob, [0.3, 0.6], 5, "iii", 300)
+    >>> b = lq.simulate_closed_loop(prob, [0.3, 0.6], 5, "ii", 300)
+    >>> a.deviation < 1e-8, round(b.deviation, 4)
+    (True, 0.0173)
     """
     N = check_horizon(N)
     s = as_scheme(scheme)

@@ -49,6 +49,13 @@ class LQComparison:
     unobservable_basis : ndarray, shape (nx, m)
         Scheme (i): the unobservable subspace of ``(Aᵀ, Bᵀ)``; ``errors["lam"]``
         is then measured modulo it (``errors["lam_raw"]`` without).
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> c = lq.compare_lq_nl(lq.models.cstr(), 10, "iii")
+    >>> c.radii.shape, sorted(c.errors)
+    ((8,), ['lam', 'mu', 'u', 'x'])
     """
 
     radii: np.ndarray
@@ -125,7 +132,7 @@ def fit_order(radii: np.ndarray, errors: np.ndarray, floor: float = 1e-9) -> flo
 def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[SteadyState] = None, *,
                   radii: Optional[Sequence[float]] = None, directions: Optional[np.ndarray] = None,
                   solver: str = "clarabel", lqa: Optional[LQApproximation] = None) -> LQComparison:
-    """Compare LQ-OCP and nonlinear OCP solutions for shrinking ``|x̂ - x̄|``.
+    r"""Compare LQ-OCP and nonlinear OCP solutions for shrinking ``|x̂ - x̄|``.
 
     Parameters
     ----------
@@ -148,11 +155,24 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
     Notes
     -----
     Assumption 3(iii) of the paper asks
-    ``‖ξ_LQ(x̂) - ξ(x̂)‖ = O(‖x̂ - x̄‖²)`` for ``ξ ∈ {x, u, λ, μ}``; the fitted
-    slope ``order`` estimates the exponent.  Initial states that leave the
-    state bounds are skipped; initial states for which either problem fails
-    (scheme (i) from states that cannot reach ``x̄``) are listed in
-    ``failures`` and left out of the errors.
+
+    .. math:: \| \xi_{LQ}(\hat x) - \xi(\hat x) \| = O(\| \hat x - \bar x \|^2),
+              \qquad \xi \in \{x, u, \lambda, \mu\};
+
+    the fitted slope ``order`` estimates the exponent.  Initial states that
+    leave the state bounds are skipped; initial states for which either
+    problem fails (scheme (i) from states that cannot reach :math:`\bar x`)
+    are listed in ``failures`` and left out of the errors.
+
+    Examples
+    --------
+    Assumption 3(iii) on the reactor: the LQ solution is second-order
+    accurate for scheme (iii):
+
+    >>> import lqempc as lq
+    >>> c = lq.compare_lq_nl(lq.models.cstr(), 10, "iii")
+    >>> round(c.order["x"], 1), round(c.order["u"], 1), round(c.order["lam"], 1)
+    (2.0, 2.0, 2.0)
     """
     N = check_horizon(N)
     s = as_scheme(scheme)

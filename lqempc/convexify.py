@@ -41,7 +41,7 @@ from .convexity import Convexity, equality_qp_data, lq_ocp_convexity, stage_perm
 from .dissipativity import QuadraticStorage, rotation_hessian, storage_for
 from .exceptions import SolverError
 from .lq import LQApproximation
-from .problem import Scheme
+from .problem import Scheme, as_scheme, check_horizon
 
 __all__ = ["Convexification", "convexify", "stage_hessians", "KINDS"]
 
@@ -71,6 +71,15 @@ class Convexification:
         The exact verdict on the LQ-OCP itself.
     storage : QuadraticStorage or None
     note : str
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> cv = lq.convexify(lqa, 10, "ii")
+    >>> cv.kind, cv.exact_always
+    ('rotation', True)
     """
 
     kind: str
@@ -186,7 +195,7 @@ def _critical_cone(lqa, N, scheme) -> Optional[tuple]:
     return None
 
 
-def convexify(lqa: LQApproximation, N: int, scheme: Scheme,
+def convexify(lqa: LQApproximation, N: int, scheme: "Scheme | str",
               storage: Optional[QuadraticStorage] = None) -> Convexification:
     """Choose and verify an exact convex reformulation of the LQ-OCP (module docstring).
 
@@ -196,7 +205,19 @@ def convexify(lqa: LQApproximation, N: int, scheme: Scheme,
         When the LQ-OCP is not convex on its feasible set and no critical-cone
         reformulation applies; the message names the scheme, ``N`` and the
         smallest reduced-Hessian eigenvalue.
+
+    Examples
+    --------
+    Scheme (i) of a model without a positive semidefinite storage is made
+    convex by an indefinite rotation (its ``x_N`` is fixed):
+
+    >>> import lqempc as lq
+    >>> prob = lq.models.indefinite_storage()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> print(lq.convexify(lqa, 6, "i").note)
+    storage rotation (margin 0.477)
     """
+    N, scheme = check_horizon(N), as_scheme(scheme)
     conv = lq_ocp_convexity(lqa, N, scheme, eigenvalue=False)  # the evidence only when it is needed
     zero = np.zeros((lqa.nx, lqa.nx))
     st = _rotation(lqa, scheme, storage)

@@ -50,6 +50,14 @@ class Convexity:
         variables (``None`` above).
     feasible_everywhere : bool
         Scheme (i): ``x_N = x̄`` reachable to first order from every ``x̂``.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.indefinite_storage()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> lq.lq_ocp_convexity(lqa, 6, "i").strictly_convex, lq.lq_ocp_convexity(lqa, 6, "ii").strictly_convex
+    (True, False)
     """
 
     scheme: Scheme
@@ -82,7 +90,7 @@ class Convexity:
 
 
 def lq_ocp_convexity(lqa: LQApproximation, N: int, scheme, *, eigenvalue: bool = True) -> Convexity:
-    """Decide whether the LQ-OCP of ``(scheme, N)`` is strictly convex on its equality set.
+    r"""Decide whether the LQ-OCP of ``(scheme, N)`` is strictly convex on its equality set.
 
     Parameters
     ----------
@@ -99,9 +107,21 @@ def lq_ocp_convexity(lqa: LQApproximation, N: int, scheme, *, eigenvalue: bool =
 
     Notes
     -----
-    The verdict is the inertia of the block LDLᵀ factorisation of the reduced
-    Hessian that the Riccati recursion performs stage by stage
-    (:func:`lqempc.riccati.riccati_recursion`), ``O(N(n_x+n_u)³)``.
+    The LQ-OCP has a unique solution iff its Hessian is positive definite on
+    the null space :math:`\mathcal N` of its equality constraints (initial
+    state, dynamics and, in scheme (i), :math:`x_N = \bar x`):
+    :math:`Z^\top H Z \succ 0` for a basis :math:`Z` of :math:`\mathcal N`.
+    The verdict is the inertia of the block :math:`LDL^\top` factorisation of
+    this reduced Hessian that the Riccati recursion performs stage by stage
+    (:func:`lqempc.riccati_recursion`), in :math:`O(N(n_x+n_u)^3)`.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> print(lq.lq_ocp_convexity(lqa, 10, "ii").describe())
+    the LQ-OCP of scheme (ii) with N = 10 is strictly convex (reduced Hessian eigenvalue 0.194)
     """
     N = check_horizon(N)
     s = as_scheme(scheme)

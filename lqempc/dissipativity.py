@@ -52,6 +52,14 @@ class QuadraticStorage:
         ``W̃(P)`` on that cone.
     psd : bool
         ``P ⪰ 0`` was required.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> st = lq.quadratic_storage(lq.linearize(prob, lq.solve_steady_state(prob)))
+    >>> st.strictly_dissipative, st.convexifies, st.psd
+    (True, True, True)
     """
 
     P: "np.ndarray | None"
@@ -100,7 +108,7 @@ def critical_cone_basis(lqa: LQApproximation, active) -> np.ndarray:
 
 def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float = 1e4,
                       active=None, method: str = "auto") -> QuadraticStorage:
-    """Find ``P`` maximising the margin ``t`` with ``W̃(P) ⪰ t I`` (and ``P ⪰ 0``).
+    r"""Find ``P`` maximising the margin ``t`` with ``W̃(P) ⪰ t I`` (and ``P ⪰ 0``).
 
     Parameters
     ----------
@@ -132,11 +140,41 @@ def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float 
 
     Notes
     -----
-    Solved with cvxpy and Clarabel.  The margin is normalised by ``t <= 1``
-    so that a strictly feasible ``P`` is not pushed to huge norms; the
-    reported margin is the smallest eigenvalue of ``ZᵀW̃(P)Z`` recomputed in
-    numpy at the returned ``P``.  With ``P ⪰ 0`` the lower bound on ``P`` is
-    redundant and left out.
+    A quadratic storage :math:`\tfrac12 \Delta x^\top P \Delta x` added to the
+    storage :math:`-\bar\lambda^\top x` rotates the Lagrangian Hessian to
+
+    .. math:: \tilde W(P) = W + \begin{bmatrix} P & 0 \\ 0 & 0 \end{bmatrix}
+              - \begin{bmatrix} A^\top \\ B^\top \end{bmatrix} P \begin{bmatrix} A & B \end{bmatrix},
+
+    and the margin is the largest :math:`\varepsilon` with
+    :math:`Z^\top \tilde W(P) Z \succeq \varepsilon I` (:math:`Z` a basis of
+    the critical cone, the identity without active rows).  The Riccati method
+    bisects on :math:`\varepsilon` with one discrete algebraic Riccati
+    equation per step (:math:`O(n^3)`); the SDP (cvxpy with Clarabel) is
+    normalised by :math:`t \le 1` so that a strictly feasible :math:`P` is
+    not pushed to huge norms, and the reported margin is the smallest
+    eigenvalue of :math:`Z^\top \tilde W(P) Z` recomputed in numpy at the
+    returned :math:`P`.
+
+    Examples
+    --------
+    The reactor is strictly dissipative near its steady state; the Riccati
+    bisection and the SDP find the same margin:
+
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> a = lq.quadratic_storage(lqa, psd=False, method="riccati")
+    >>> b = lq.quadratic_storage(lqa, psd=False, method="sdp")
+    >>> round(a.margin, 3), round(b.margin, 3)
+    (0.194, 0.194)
+
+    A model that is dissipative only with an indefinite storage:
+
+    >>> m = lq.models.indefinite_storage()
+    >>> lqm = lq.linearize(m, lq.solve_steady_state(m))
+    >>> lq.quadratic_storage(lqm, psd=False).margin > 0, lq.quadratic_storage(lqm, psd=True).margin > 0
+    (True, False)
     """
     rows = tuple(int(i) for i in (active if active is not None else ()))
     if method not in ("auto", "riccati", "sdp"):
@@ -221,7 +259,16 @@ def _sdp(lqa: LQApproximation, rows: tuple, psd: bool, p_bound: float) -> Quadra
 
 
 def storage_for(lqa: LQApproximation, *, psd: bool = True, active=None) -> QuadraticStorage:
-    """:func:`quadratic_storage`, computed once per ``(lqa, psd, active)`` and kept on ``lqa``."""
+    """:func:`quadratic_storage`, computed once per ``(lqa, psd, active)`` and kept on ``lqa``.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> lq.storage_for(lqa) is lq.storage_for(lqa)
+    True
+    """
     key = ("storage", bool(psd), tuple(int(i) for i in (active if active is not None else ())))
     if key not in lqa._cache:
         lqa._cache[key] = quadratic_storage(lqa, psd=psd, active=key[2])

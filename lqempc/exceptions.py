@@ -10,7 +10,17 @@ __all__ = ["ModelError", "SolverError"]
 
 
 class ModelError(ValueError):
-    """A model part or an argument is malformed (shape, type, NaN, bounds)."""
+    """A model part or an argument is malformed (shape, type, NaN, bounds).
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> try:
+    ...     lq.solve_ocp(lq.models.cstr(), [0.5, 0.5], 0, "ii")
+    ... except lq.ModelError as err:
+    ...     print(err)
+    N must be a positive integer, got 0
+    """
 
 
 class SolverError(RuntimeError):
@@ -20,6 +30,12 @@ class SolverError(RuntimeError):
     ----------
     status : str
         The solver's own status text, when there is one.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> issubclass(lq.SolverError, RuntimeError)
+    True
     """
 
     def __init__(self, message: str, status: str = "") -> None:

@@ -31,6 +31,13 @@ class MinTimeResult:
     tol : float
     statuses : dict
         Ipopt status per horizon.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> res = lq.min_time_horizon(lq.models.cstr(), [0.3, 0.7], N_max=10, full=True)
+    >>> res.N, res.distances[res.N] <= res.tol < res.distances[res.N - 1]
+    (3, True)
     """
 
     N: Optional[int]
@@ -44,38 +51,58 @@ class MinTimeResult:
 
 
 class MinTimeSolver:
-    """Phase-1 problems ``d(N) = min |x_N - x̄|_∞`` s.t. dynamics and path constraints.
+    r"""Phase-1 problems ``d(N) = min |x_N - x̄|_∞`` s.t. dynamics and path constraints.
 
     Parameters
     ----------
     prob : EconomicOCP
-    steady_state : SteadyState
+    steady_state : SteadyState, optional
+        Supplies ``x̄``; solved if omitted.
+    ipopt_options : dict, optional
+        Extra Ipopt options (merged over lqempc's defaults).
 
     Notes
     -----
-    Instead of asking Ipopt whether ``x_N = x̄`` is feasible (it can report
-    local infeasibility on a feasible problem, and stop at a nearly feasible
-    point of an infeasible one), lqempc solves the always-feasible phase-1
-    problem
+    Instead of asking Ipopt whether :math:`x_N = \bar x` is feasible (it can
+    report local infeasibility on a feasible problem, and stop at a nearly
+    feasible point of an infeasible one), lqempc solves the always-feasible
+    phase-1 problem
 
-    .. math:: d(N) = \\min_{x,u,t}\\; t \\quad\\text{s.t.}\\quad -t \\le x_N - x̄ \\le t,\\;
-              x_{k+1} = f(x_k,u_k),\\; g(x_k,u_k) \\le 0,
+    .. math:: d(N) = \min_{x,u,t}\; t \quad\text{s.t.}\quad -t \le x_N - \bar x \le t,\;
+              x_{k+1} = f(x_k,u_k),\; g(x_k,u_k) \le 0,
 
-    whose optimal value is a distance, and declares ``x̄`` reachable in
-    ``N`` steps when ``d(N) <= tol``.  Exact reachability is monotone in
-    ``N`` (stay at ``x̄`` with ``ū``); within a tolerance it is monotone too
-    whenever ``|f(x, ū) - x̄|_∞ <= |x - x̄|_∞`` near ``x̄`` (for the reactor
-    ``‖A‖_∞ = 1``, the uncontrollable direction contracts by 0.88).
-    :func:`min_time_horizon` therefore bisects over ``N`` and
-    checks the bracket ``d(N) <= tol < d(N - 1)`` it returns.  The answer
-    depends on ``tol`` wherever ``x̄`` is reached only asymptotically (the
-    reactor's ``x_A + x_B - 1`` contracts by at most 0.8 per step, so
-    off the line ``x_A + x_B = 1`` the minimal ``N`` grows like
-    ``log(tol)/log(0.8)``).  Each ``N`` gets one NLP, built once and cached.
+    whose optimal value is a distance, and declares :math:`\bar x` reachable
+    in :math:`N` steps when :math:`d(N) \le` ``tol``.  Exact reachability is
+    monotone in :math:`N` (stay at :math:`\bar x` with :math:`\bar u`); within
+    a tolerance it is monotone too whenever
+    :math:`|f(x, \bar u) - \bar x|_\infty \le |x - \bar x|_\infty` near
+    :math:`\bar x` (for the reactor :math:`\|A\|_\infty = 1`, the
+    uncontrollable direction contracts by 0.88).  :func:`min_time_horizon`
+    therefore bisects over :math:`N` and checks the bracket
+    :math:`d(N) \le \mathrm{tol} < d(N-1)` it returns.  The answer depends on
+    ``tol`` wherever :math:`\bar x` is reached only asymptotically (the
+    reactor's :math:`x_A + x_B - 1` contracts by at most 0.8 per step, so off
+    the line :math:`x_A + x_B = 1` the minimal :math:`N` grows like
+    :math:`\log(\mathrm{tol})/\log 0.8`).  Each :math:`N` gets one NLP, built
+    once and cached.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> solver = lq.MinTimeSolver(lq.models.cstr())
+    >>> d, status = solver.distance([1.0, 0.0], 2)      # not reachable in 2 steps
+    >>> round(d, 4), status
+    (0.2744, 'Solve_Succeeded')
+    >>> solver.min_time([1.0, 0.0], N_max=10).N
+    6
     """
 
-    def __init__(self, prob: EconomicOCP, steady_state: SteadyState, *, ipopt_options: Optional[dict] = None):
-        self.prob, self.ss = prob, steady_state
+    def __init__(self, prob: EconomicOCP, steady_state: Optional[SteadyState] = None, *,
+                 ipopt_options: Optional[dict] = None):
+        if not isinstance(prob, EconomicOCP):
+            raise ModelError(f"prob must be an EconomicOCP, got {type(prob).__name__}")
+        self.prob = prob
+        self.ss = steady_state if steady_state is not None else default_steady_state(prob)
         self._cache: dict = {}
         self._opts = {"print_level": 0, "sb": "yes", "tol": 1e-12, "max_iter": 1000,
                       "bound_relax_factor": 0.0}
@@ -179,6 +206,16 @@ def min_time_horizon(prob: EconomicOCP, x0, N_max: int = 30, steady_state: Optio
     -------
     int or None (or MinTimeResult)
         ``0`` when ``x̂`` is already within ``tol`` of ``x̄``.
+
+    Examples
+    --------
+    The worst state of the paper's grid on the line ``x_A + x_B = 1``:
+
+    >>> import lqempc as lq
+    >>> lq.min_time_horizon(lq.models.cstr(), [1.0, 0.0], N_max=10)
+    6
+    >>> lq.min_time_horizon(lq.models.cstr(), [0.3, 0.6], N_max=10) is None   # off the line
+    True
     """
     ss = steady_state if steady_state is not None else default_steady_state(prob)
     if solver is None:

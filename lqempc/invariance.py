@@ -54,6 +54,16 @@ class InvarianceResult:
         representative that the figure shows.
     lam0_error_canonical : float
         ``|λ_0,can - λ̄|``.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> res = lq.adjoint_invariance(lq.models.cstr(), 10)
+    >>> r = res[lq.Scheme.FREE]
+    >>> r.invariant, r.predicted_invariant, r.agrees
+    (False, False, True)
+    >>> print(r.terminal_mismatch)        # δ = λ_N - λ̄ = -λ̄ in scheme (ii)
+    [100. 200.]
     """
 
     u0: np.ndarray
@@ -87,7 +97,7 @@ class InvarianceResult:
 
 def adjoint_invariance(prob: EconomicOCP, N: int, steady_state: Optional[SteadyState] = None, *,
                        tol: float = 1e-6) -> dict:
-    """Solve schemes (i)–(iii) from ``x̂ = x̄`` and compare with the LQ prediction.
+    r"""Solve schemes (i)–(iii) from ``x̂ = x̄`` and compare with the LQ prediction.
 
     Parameters
     ----------
@@ -105,13 +115,31 @@ def adjoint_invariance(prob: EconomicOCP, N: int, steady_state: Optional[SteadyS
 
     Notes
     -----
-    At ``x ≡ x̄`` the LQ necessary conditions (eq. LQNCO) read
-    ``λ_k = Aᵀλ_{k+1} + q`` and ``Bᵀλ_{k+1} + r = 0``.  Writing
-    ``λ_k = λ̄ + (Aᵀ)^{N-k} δ`` with ``δ = λ_N - λ̄``, ``u ≡ ū`` is possible iff
-    ``Bᵀ(Aᵀ)^j δ = 0`` for ``j = 0..N-1``, i.e. iff ``δ`` lies in the
-    unobservable subspace of ``(Aᵀ, Bᵀ)`` (for ``N >= n_x``).  In (iii)
-    ``δ = 0``; in (ii) ``δ = -λ̄``, so ``x̄`` is invariant only if ``λ̄`` is
-    unobservable; in (i) ``x_N = x̄`` enforces invariance and ``δ`` is free.
+    At :math:`x \equiv \bar x` the LQ necessary conditions (eq. LQNCO) read
+    :math:`\lambda_k = A^\top\lambda_{k+1} + q` and
+    :math:`B^\top\lambda_{k+1} + r = 0`.  Writing
+
+    .. math:: \lambda_k = \bar\lambda + (A^\top)^{N-k} \delta, \qquad \delta = \lambda_N - \bar\lambda,
+
+    :math:`u \equiv \bar u` is possible iff :math:`B^\top (A^\top)^j \delta = 0`
+    for :math:`j = 0..N-1`, i.e. iff :math:`\delta` lies in the unobservable
+    subspace of :math:`(A^\top, B^\top)` (for :math:`N \ge n_x`).  In (iii)
+    :math:`\delta = 0`; in (ii) :math:`\delta = -\bar\lambda`, so :math:`\bar x`
+    is invariant only if :math:`\bar\lambda` is unobservable; in (i)
+    :math:`x_N = \bar x` enforces invariance and :math:`\delta` is free.
+
+    Examples
+    --------
+    Started at ``x̄``, schemes (i) and (iii) stay there, scheme (ii) does not,
+    as the LQ conditions predict:
+
+    >>> import lqempc as lq
+    >>> res = lq.adjoint_invariance(lq.models.cstr(), 10)
+    >>> for s, r in res.items():
+    ...     print(s, r.invariant, r.predicted_invariant, round(r.u0_error, 3))
+    i True True 0.0
+    ii False False 0.142
+    iii True True 0.0
     """
     N = check_horizon(N)
     ss = steady_state if steady_state is not None else default_steady_state(prob)

@@ -40,6 +40,19 @@ class LQApproximation:
 
     Storages computed for this data (:func:`lqempc.dissipativity.storage_for`)
     are kept on the object, so every analysis of the same data reuses them.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> lqa.nx, lqa.nu, lqa.W.shape
+    (2, 1, (3, 3))
+    >>> print(np.round(np.linalg.eigvalsh(lqa.W), 3))     # indefinite: an economic cost
+    [-0.905  0.     1.105]
+    >>> lqa.active_rows()                                 # interior optimum
+    array([], dtype=int64)
     """
 
     A: np.ndarray
@@ -135,7 +148,7 @@ class LQApproximation:
 
 
 def linearize(prob: EconomicOCP, steady_state: SteadyState) -> LQApproximation:
-    """Jacobians and Lagrangian Hessian at the SOP optimum, by CasADi's AD.
+    r"""Jacobians and Lagrangian Hessian at the SOP optimum, by CasADi's AD.
 
     Parameters
     ----------
@@ -151,11 +164,29 @@ def linearize(prob: EconomicOCP, steady_state: SteadyState) -> LQApproximation:
 
     Notes
     -----
-    With ``z = [x; u]`` and ``L̄(z, λ, μ) = ℓ(z) + λᵀ(f(z) - x) + μᵀ g(z)``:
-    ``A = f_x``, ``B = f_u``, ``C = g_x``, ``D = g_u``,
-    ``W = ∇²_{zz} L̄(z̄, λ̄, μ̄)``, ``q = ℓ_x``, ``r = ℓ_u`` at ``z̄``
-    (paper, eq. lqr_ocp).  The bound rows of ``g`` are linear, so only
-    ``ℓ``, ``f`` and ``h`` contribute to ``W``.
+    With :math:`z = [x; u]` and
+    :math:`\bar L(z, \lambda, \mu) = \ell(z) + \lambda^\top (f(z) - x) + \mu^\top g(z)`
+    (paper, eq. lqr_ocp), at :math:`\bar z`:
+
+    .. math:: A = f_x,\quad B = f_u,\quad C = g_x,\quad D = g_u,\quad
+              W = \nabla^2_{zz} \bar L(\bar z, \bar\lambda, \bar\mu),\quad
+              q = \ell_x,\quad r = \ell_u.
+
+    The bound rows of :math:`g` are linear, so only :math:`\ell`, :math:`f`
+    and :math:`h` contribute to :math:`W`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> print(np.round(lqa.A, 4))
+    [[0.76 0.  ]
+     [0.12 0.88]]
+    >>> print(np.round(lqa.B, 4))
+    [[ 0.005]
+     [-0.005]]
     """
     if not steady_state.success:
         raise ModelError(
@@ -194,17 +225,40 @@ def _linearize(prob: EconomicOCP, steady_state: SteadyState) -> LQApproximation:
 
 
 def lq_model(lqa: LQApproximation) -> EconomicOCP:
-    """The LQ-OCP's model as an :class:`EconomicOCP` in absolute coordinates.
+    r"""The LQ-OCP's model as an :class:`EconomicOCP` in absolute coordinates.
 
     Notes
     -----
-    ``f(x,u) = x̄ + A Δx + B Δu``, ``ℓ = ½ Δzᵀ W Δz + wᵀ Δz`` and
-    ``h(x,u) = ḡ_h + C_h Δx + D_h Δu`` for the user-constraint rows; the
-    box bounds are those of the original model (the bound rows of ``g`` are
-    linear already).  Its Euler–Lagrange equations are those of the LQ-OCP,
-    so :func:`lqempc.structure.euler_lagrange_residuals` checks LQ
-    solutions too, and :func:`lqempc.solve_ocp` on it gives an independent
-    (Ipopt) solution of the LQ-OCP.
+    In absolute coordinates, with :math:`\Delta z = z - \bar z`,
+
+    .. math:: f(x,u) = \bar x + A\Delta x + B\Delta u, \qquad
+              \ell(x,u) = \tfrac12 \Delta z^\top W \Delta z + w^\top \Delta z, \qquad
+              h(x,u) = \bar g_h + C_h \Delta x + D_h \Delta u
+
+    for the user-constraint rows; the box bounds are those of the original
+    model (the bound rows of :math:`g` are linear already).  Its
+    Euler–Lagrange equations are those of the LQ-OCP, so
+    :func:`lqempc.euler_lagrange_residuals` checks LQ solutions too, and
+    :func:`lqempc.solve_ocp` on it gives an independent (Ipopt) solution of
+    the LQ-OCP.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> ss = lq.solve_steady_state(prob)
+    >>> lqa = lq.linearize(prob, ss)
+    >>> m = lq.lq_model(lqa)
+    >>> m.name
+    'LQ(cstr)'
+
+    Ipopt on this model solves the LQ-OCP independently of OSQP:
+
+    >>> a = lq.solve_ocp(m, [0.3, 0.6], 10, "iii", steady_state=ss, method="ipopt")
+    >>> b = lq.solve_lq_ocp(lqa, [0.3, 0.6], 10, "iii", solver="clarabel")
+    >>> bool(np.max(np.abs(a.u - b.u)) < 1e-6)
+    True
     """
     nx, nu, nh = lqa.nx, lqa.nu, lqa.h_rows
     A, B, W, w = lqa.A, lqa.B, lqa.W, lqa.w

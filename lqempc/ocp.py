@@ -45,6 +45,15 @@ class OCPSolution:
     u_terminal : ndarray or None
         The auxiliary ``u_N`` of ``h(x_N, u_N) <= 0`` (models with ``h`` only).
     iterations : int
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> sol = lq.solve_ocp(lq.models.cstr(), [0.3, 0.6], 10, "iii")
+    >>> sol.success, sol.N, sol.x.shape, sol.lam.shape, sol.mu.shape
+    (True, 10, (11, 2), (11, 2), (11, 6))
+    >>> print(sol.lam[-1])                       # scheme (iii): λ_N = λ̄
+    [-100. -200.]
     """
 
     x: np.ndarray
@@ -144,7 +153,7 @@ MAX_SQP_FAILURES = 2
 
 
 class OCPSolver:
-    """The nonlinear OCP of one (model, N, scheme), built once and solved many times.
+    r"""The nonlinear OCP of one (model, N, scheme), built once and solved many times.
 
     Parameters
     ----------
@@ -167,28 +176,53 @@ class OCPSolver:
 
     Notes
     -----
-    Path constraints are imposed at ``k = 0..N`` (eq. original_ocp_pc).  At
-    ``k = N`` the paper's ``g(x_N, u_N)`` has no ``u_N`` in the OCP; lqempc
-    reads it as "``x_N`` lies in the x-projection of ``Z``": the state bounds
-    hold at ``x_N`` and, when the model has constraints ``h``, an auxiliary
-    ``u_N`` within the input bounds must satisfy ``h(x_N, u_N) <= 0``
-    (``u_N`` enters nothing else).  At ``k = 0`` the state bounds are not
-    imposed on ``x_0``: ``x_0 = x̂`` is fixed and :func:`check_state`
-    already requires ``x̂`` inside them (imposing both would make the
-    multipliers of ``x_0`` non-unique).
+    Path constraints are imposed at :math:`k = 0..N` (eq. original_ocp_pc).
+    At :math:`k = N` the paper's :math:`g(x_N, u_N)` has no :math:`u_N` in the
+    OCP; lqempc reads it as ":math:`x_N` lies in the x-projection of
+    :math:`\mathbb Z`": the state bounds hold at :math:`x_N` and, when the
+    model has constraints :math:`h`, an auxiliary :math:`u_N` within the input
+    bounds must satisfy :math:`h(x_N, u_N) \le 0` (:math:`u_N` enters nothing
+    else).  At :math:`k = 0` the state bounds are not imposed on :math:`x_0`:
+    :math:`x_0 = \hat x` is fixed and already lies inside them (imposing both
+    would make the multipliers of :math:`x_0` non-unique).
 
     **Rotated OCP (method "sqp").**  The Hessian of the OCP's Lagrangian is
     indefinite for economic costs (it is for the reactor), which a
-    convex-QP-based SQP cannot use.  With the storage ``P ⪰ 0`` of
-    :func:`lqempc.dissipativity.quadratic_storage`, lqempc adds to stage
-    ``k`` the term ``½Δx_kᵀPΔx_k - ½(f(x_k,u_k) - x̄)ᵀP(f(x_k,u_k) - x̄)`` and
-    ``½Δx_NᵀPΔx_N`` at the end.  On the feasible set the sum telescopes to
-    the constant ``½Δx_0ᵀPΔx_0``: the primal solution is unchanged, and near
-    the turnpike the Lagrangian Hessian is the positive definite ``W̃(P)``, so
-    exact-Hessian SQP converges in two or three iterations from a shifted
-    guess.  Its adjoints ``λ̃`` map back as ``λ_k = λ̃_k - PΔx_k``; ``μ`` and
-    ``ν`` are unchanged (same derivation as in :mod:`lqempc.qp`).  When no
-    storage convexifies the LQ problem, ``"sqp"`` uses Ipopt.
+    convex-QP-based SQP cannot use.  With a storage :math:`P \succeq 0` of
+    :func:`lqempc.quadratic_storage`, lqempc adds to stage :math:`k`
+
+    .. math:: \tfrac12 \Delta x_k^\top P \Delta x_k
+              - \tfrac12 (f(x_k,u_k) - \bar x)^\top P (f(x_k,u_k) - \bar x)
+
+    and :math:`\tfrac12 \Delta x_N^\top P \Delta x_N` at the end.  On the
+    feasible set the sum telescopes to the constant
+    :math:`\tfrac12 \Delta x_0^\top P \Delta x_0`: the primal solution is
+    unchanged, and near the turnpike the Lagrangian Hessian is the positive
+    definite :math:`\tilde W(P)`, so exact-Hessian SQP converges in two or
+    three iterations from a shifted guess.  Its adjoints :math:`\tilde\lambda`
+    map back as :math:`\lambda_k = \tilde\lambda_k - P\Delta x_k`; :math:`\mu`
+    and :math:`\nu` are unchanged.  When no storage convexifies the LQ
+    problem, ``"sqp"`` uses Ipopt.
+
+    Examples
+    --------
+    Build once, solve from many initial states:
+
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> solver = lq.OCPSolver(prob, 10, "ii")
+    >>> sols = [solver.solve(x0) for x0 in ([0.3, 0.6], [0.6, 0.3])]
+    >>> [s.success for s in sols]
+    [True, True]
+    >>> print(np.round(sols[0].u[0], 4))
+    [12.883]
+
+    The default SQP and plain Ipopt agree:
+
+    >>> ref = lq.OCPSolver(prob, 10, "ii", method="ipopt").solve([0.3, 0.6])
+    >>> bool(np.max(np.abs(ref.u - sols[0].u)) < 1e-6)
+    True
     """
 
     def __init__(self, prob: EconomicOCP, N: int, scheme, steady_state: Optional[SteadyState] = None,
@@ -381,6 +415,15 @@ def shift_solution(sol: OCPSolution) -> OCPSolution:
     """Shift a solution one step for warm-starting the next closed-loop OCP.
 
     ``x_1..x_N, x_N``, ``u_1..u_{N-1}, u_{N-1}`` and likewise the multipliers.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> sol = lq.solve_ocp(lq.models.cstr(), [0.3, 0.6], 10, "iii")
+    >>> guess = lq.shift_solution(sol)
+    >>> bool(np.array_equal(guess.x[0], sol.x[1])), guess.x.shape
+    (True, (11, 2))
     """
     from dataclasses import replace
 
@@ -390,7 +433,7 @@ def shift_solution(sol: OCPSolution) -> OCPSolution:
 
 def solve_ocp(prob: EconomicOCP, x0, N: int, scheme, steady_state: Optional[SteadyState] = None,
               *, warm_start=None, raise_on_failure: bool = False, **solver_options) -> OCPSolution:
-    """Solve the nonlinear OCP (eq. original_ocp) once.
+    r"""Solve the nonlinear OCP (eq. original_ocp) once.
 
     Uses the :class:`OCPSolver` of :func:`ocp_solver` (built once per model,
     horizon, scheme and settings, and found again on later calls); build one
@@ -416,11 +459,28 @@ def solve_ocp(prob: EconomicOCP, x0, N: int, scheme, steady_state: Optional[Stea
 
     Notes
     -----
-    The Euler–Lagrange equations (eq. NCO) hold at the solution in the
-    sign convention of the README ("Multiplier convention"):
-    ``λ_k = f_xᵀ λ_{k+1} + ℓ_x + g_xᵀ μ_k``,
-    ``0 = f_uᵀ λ_{k+1} + ℓ_u + g_uᵀ μ_k`` for ``k < N`` and
-    ``λ_N = ∇V_f(x_N) + g_xᵀ μ_N`` (ii, iii) or ``ν + g_xᵀ μ_N`` (i).
+    The Euler–Lagrange equations (eq. NCO) hold at the solution in lqempc's
+    multiplier convention: for :math:`k < N`
+
+    .. math:: \lambda_k = f_x^\top \lambda_{k+1} + \ell_x + g_x^\top \mu_k, \qquad
+              0 = f_u^\top \lambda_{k+1} + \ell_u + g_u^\top \mu_k,
+
+    and :math:`\lambda_N = \nabla V_f(x_N) + g_x^\top \mu_N` in schemes (ii)
+    and (iii) (:math:`\nabla V_f = 0` and :math:`\bar\lambda`), or
+    :math:`\lambda_N = \nu + g_x^\top \mu_N` in scheme (i).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> ss = lq.solve_steady_state(prob)
+    >>> sol = lq.solve_ocp(prob, ss.x, 10, "iii", steady_state=ss)
+    >>> print(sol.u[0], sol.lam[0])              # started at x̄, (iii) stays there
+    [12.] [-100. -200.]
+    >>> sol = lq.solve_ocp(prob, ss.x, 10, "ii", steady_state=ss)
+    >>> print(np.round(sol.u[0], 3), sol.lam[-1])   # (ii) leaves x̄, λ_N = 0
+    [12.142] [0. 0.]
     """
     check_state(prob, x0)
     solver = ocp_solver(prob, N, scheme, steady_state, **solver_options)
@@ -434,6 +494,13 @@ def ocp_solver(prob: EconomicOCP, N: int, scheme, steady_state: Optional[SteadyS
     The key is ``(N, scheme, steady state, method, options, storage)``; the
     model is held weakly.  A cached solver keeps its state between calls (it
     stays with Ipopt after repeated SQP failures).
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lq.ocp_solver(prob, 10, "ii") is lq.ocp_solver(prob, 10, "ii")
+    True
     """
     from .cache import array_key, cached, options_key, steady_state_key
 

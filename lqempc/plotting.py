@@ -34,6 +34,14 @@ def plot_lq_errors(comparisons, ax=None, left_out: "dict | None" = None):
         style, each quantity its own marker.
     left_out : dict, optional
         ``scheme → reason`` for schemes not compared; said in the figure.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> c = lq.compare_lq_nl(lq.models.cstr(), 10, "iii")
+    >>> fig = lq.plotting.plot_lq_errors(c)
+    >>> fig.axes[0].get_xscale(), fig.axes[0].get_yscale()
+    ('log', 'log')
     """
     plt = _plt()
     comps = comparisons if isinstance(comparisons, (list, tuple)) else [comparisons]
@@ -75,6 +83,17 @@ def plot_lq_trajectories(nl, lq, x_bar=None, u_bar=None, lam_bar=None, title: st
 
     Solid lines are the nonlinear OCP, dashed the LQ-OCP (same colour per
     component); dotted grey lines are ``x̄``, ``ū``, ``λ̄``.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> ss = lq.solve_steady_state(prob)
+    >>> nl = lq.solve_ocp(prob, [0.3, 0.6], 10, "iii", steady_state=ss)
+    >>> lqs = lq.solve_lq_ocp(lq.linearize(prob, ss), [0.3, 0.6], 10, "iii")
+    >>> fig = lq.plotting.plot_lq_trajectories(nl, lqs, ss.x, ss.u, ss.lam)
+    >>> len(fig.axes)
+    3
     """
     from matplotlib.ticker import MaxNLocator
 
@@ -127,6 +146,15 @@ def plot_adjoints(results: dict, lam_bar, u_bar, note: str = "", *, raw: bool = 
         Also draw scheme (i)'s raw solver adjoint (thin, grey).
     x_names, u_names : list of str, optional
         Labels of the state components (of ``λ``) and inputs.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> ss = lq.solve_steady_state(prob)
+    >>> fig = lq.plotting.plot_adjoints(lq.adjoint_invariance(prob, 10, steady_state=ss), ss.lam, ss.u)
+    >>> len(fig.axes) >= 2
+    True
     """
     plt = _plt()
     nx, nu = len(lam_bar), len(u_bar)
@@ -177,6 +205,17 @@ def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=Non
     the data.  One state: ``N`` against ``x̂`` with integer ticks.  More than
     two states: the pairwise projections (up to three panels), each marker
     one sample, with the sample count in the title.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> X = lq.grid_states(prob, 3)
+    >>> N = [lq.min_time_horizon(prob, x, N_max=8) for x in X]
+    >>> fig = lq.plotting.plot_min_time(X, [np.nan if n is None else n for n in N], 1e-6, 8, x_bar=[0.5, 0.5])
+    >>> fig.axes[0].get_xlabel() != ""
+    True
     """
     from matplotlib.colors import BoundaryNorm
     from matplotlib.ticker import MaxNLocator
@@ -238,7 +277,15 @@ def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=Non
 
 
 def plot_deviation_fit(N_values, deviations, fit=None, paper=(7.6e-2, 0.29)):
-    """Figure 1 right: eventual deviation ρ against N for scheme (ii), integer ticks on N."""
+    """Figure 1 right: eventual deviation ρ against N for scheme (ii), integer ticks on N.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> fig = lq.plotting.plot_deviation_fit([1, 2, 4], [0.057, 0.042, 0.023], {"c": 0.077, "a": 0.30})
+    >>> fig.axes[0].get_yscale()
+    'log'
+    """
     from matplotlib.ticker import LogLocator, MaxNLocator
 
     plt = _plt()

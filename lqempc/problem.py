@@ -28,6 +28,14 @@ class Scheme(str, enum.Enum):
     ``TERMINAL_EQUALITY`` is (i) ``V_f = 0, X_f = {x̄}``; ``FREE`` is (ii)
     ``V_f = 0, X_f = R^nx``; ``LINEAR_PENALTY`` is (iii) ``V_f = λ̄ᵀx``.
     The values are the paper's labels ``"i"``, ``"ii"``, ``"iii"``.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> [str(s) for s in lq.Scheme]
+    ['i', 'ii', 'iii']
+    >>> lq.Scheme("iii") is lq.Scheme.LINEAR_PENALTY
+    True
     """
 
     TERMINAL_EQUALITY = "i"
@@ -45,6 +53,16 @@ def as_scheme(scheme: "Scheme | str") -> Scheme:
     ------
     ModelError
         For anything else.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> lq.as_scheme("ii")
+    <Scheme.FREE: 'ii'>
+    >>> lq.as_scheme("iv")
+    Traceback (most recent call last):
+        ...
+    lqempc.exceptions.ModelError: unknown scheme 'iv': expected one of 'i', 'ii', 'iii' or a lqempc.Scheme
     """
     if isinstance(scheme, Scheme):
         return scheme
@@ -107,7 +125,7 @@ def _bounds(bounds: object, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True, eq=False)
 class EconomicOCP:
-    """An economic OCP: dynamics, stage cost, bounds and path constraints.
+    r"""An economic OCP: dynamics, stage cost, bounds and path constraints.
 
     Parameters
     ----------
@@ -148,11 +166,33 @@ class EconomicOCP:
     -----
     The constraint function of eq. (Zset) is stacked as
 
-    .. math:: g(x,u) = [x - x_{ub};\\; x_{lb} - x;\\; u - u_{ub};\\; u_{lb} - u;\\; h(x,u)] \\le 0,
+    .. math:: g(x,u) = \begin{bmatrix} x - x_{ub} \\ x_{lb} - x \\ u - u_{ub} \\ u_{lb} - u \\ h(x,u)
+              \end{bmatrix} \le 0,
 
-    so ``g_x^T μ = μ_{x,ub} - μ_{x,lb} + h_x^T μ_h``.  Rows of infinite bounds
-    are kept (their multiplier is always 0) so that every ``mu`` array has
-    the same length ``ng = 2 nx + 2 nu + nh``.
+    so :math:`g_x^\top \mu = \mu_{x,ub} - \mu_{x,lb} + h_x^\top \mu_h`.  Rows of
+    infinite bounds are kept (their multiplier is always 0) so that every
+    ``mu`` array has the same length :math:`n_g = 2 n_x + 2 n_u + n_h`.
+
+    Examples
+    --------
+    A scalar tank whose level ``x`` is filled by ``u`` and that earns ``x``
+    but pays ``10u²``:
+
+    >>> import lqempc as lq
+    >>> prob = lq.EconomicOCP(lambda x, u: 0.9 * x + u, lambda x, u: -x[0] + 10 * u[0] ** 2,
+    ...                       nx=1, nu=1, x_bounds=([0], [10]), u_bounds=([0], [2]), name="tank")
+    >>> prob.ng, prob.g_names()
+    (4, ['x[0] <= ub', 'x[0] >= lb', 'u[0] <= ub', 'u[0] >= lb'])
+    >>> ss = lq.solve_steady_state(prob)
+    >>> print(ss.x, ss.u)
+    [5.] [0.5]
+
+    Inconsistent data is refused with one line:
+
+    >>> lq.EconomicOCP(lambda x, u: x, lambda x, u: x[0], nx=1, nu=1, x_bounds=([1], [0]))
+    Traceback (most recent call last):
+        ...
+    lqempc.exceptions.ModelError: x_bounds: lower bound exceeds upper bound at index [0] (lb=[1.0], ub=[0.0])
     """
 
     dynamics: Callable
@@ -262,6 +302,19 @@ class EconomicOCP:
         Notes
         -----
         See :func:`lqempc.discretize.discretize` for the schemes and their orders.
+
+        Examples
+        --------
+        >>> import casadi as ca
+        >>> import lqempc as lq
+        >>> prob = lq.EconomicOCP.from_ode(lambda x, u: ca.vertcat(-x[0] + u[0]),
+        ...                                lambda x, u: (x[0] - 1) ** 2 + u[0] ** 2,
+        ...                                nx=1, nu=1, h=0.1, method="rk4")
+        >>> x1 = float(prob.f([1.0], [0.0]))      # exact: exp(-0.1)
+        >>> round(x1, 6)
+        0.904837
+        >>> prob.continuous["method"], prob.continuous["h"]
+        ('rk4', 0.1)
         """
         from .discretize import discretize
 

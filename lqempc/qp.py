@@ -73,6 +73,26 @@ class LQOCPSolver:
         critical-cone reformulation applies): the message gives the scheme,
         ``N`` and the smallest reduced-Hessian eigenvalue.  lqempc never hands
         a solver a non-convex QP.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> qp = lq.LQOCPSolver(lqa, 10, "ii", "clarabel")
+    >>> qp.convexification.kind
+    'rotation'
+    >>> qp.solve([0.45, 0.55]).success
+    True
+
+    A non-convex LQ-OCP is refused, with the evidence:
+
+    >>> bad = lq.models.indefinite_storage()
+    >>> lqb = lq.linearize(bad, lq.solve_steady_state(bad))
+    >>> lq.LQOCPSolver(lqb, 6, "ii")
+    Traceback (most recent call last):
+        ...
+    lqempc.exceptions.SolverError: the LQ-OCP of scheme (ii) with N = 6 is not convex (reduced Hessian eigenvalue -1.4)...
     """
 
     def __init__(self, lqa: LQApproximation, N: int, scheme, solver: str = "osqp", *,
@@ -334,7 +354,7 @@ def riccati_solution(lqa: LQApproximation, x0, N: int, scheme, *, tol: float = 1
 def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, solver: str = "osqp", *,
                  raise_on_failure: bool = False, storage: Optional[QuadraticStorage] = None,
                  **settings) -> OCPSolution:
-    """Solve the LQ-OCP (eq. lqr_ocp) as a convex QP.
+    r"""Solve the LQ-OCP (eq. lqr_ocp) as a convex QP.
 
     Parameters
     ----------
@@ -360,18 +380,35 @@ def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, solver: str = "osqp",
 
     Notes
     -----
-    The LQ-OCP in deviation coordinates ``Δz = z - z̄``:
+    The LQ-OCP in deviation coordinates :math:`\Delta z = z - \bar z`:
 
     .. math::
 
-        \\min \\sum_{k<N} ½ Δz_kᵀ W Δz_k + wᵀ Δz_k + ½Δx_Nᵀ P_N Δx_N + p_Nᵀ Δx_N
-        \\quad\\text{s.t.}\\quad Δx_0 = x̂ - x̄,\\; Δx_{k+1} = AΔx_k + BΔu_k,\\;
-        CΔx_k + DΔu_k + g(z̄) \\le 0.
+        \min \sum_{k<N} \tfrac12 \Delta z_k^\top W \Delta z_k + w^\top \Delta z_k
+        + \tfrac12 \Delta x_N^\top P_N \Delta x_N + p_N^\top \Delta x_N
+        \quad\text{s.t.}\quad \Delta x_0 = \hat x - \bar x,\;
+        \Delta x_{k+1} = A\Delta x_k + B\Delta u_k,\;
+        C\Delta x_k + D\Delta u_k + g(\bar z) \le 0.
 
     The :class:`LQOCPSolver` is set up once per ``(lqa, N, scheme, solver,
     settings)`` and found again on later calls (:func:`lq_solver`).
-    ``solver="riccati"`` is the exact fast path of :func:`riccati_solution`
+    ``solver="riccati"`` is the exact fast path by the Riccati recursion
     (schemes ii/iii, certified only when no inequality is active).
+
+    Examples
+    --------
+    OSQP, Clarabel and the Riccati fast path give the same LQ solution:
+
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> sols = [lq.solve_lq_ocp(lqa, [0.45, 0.55], 10, "iii", solver=s)
+    ...         for s in ("osqp", "clarabel", "riccati")]
+    >>> [s.success for s in sols]
+    [True, True, True]
+    >>> bool(max(np.max(np.abs(s.u - sols[2].u)) for s in sols) < 1e-4)
+    True
     """
     if solver == "riccati":
         sol = riccati_solution(lqa, x0, N, scheme)
@@ -384,7 +421,16 @@ def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, solver: str = "osqp",
 
 def lq_solver(lqa: LQApproximation, N: int, scheme, solver: str = "osqp", *,
               storage: Optional[QuadraticStorage] = None, settings: Optional[dict] = None) -> LQOCPSolver:
-    """The :class:`LQOCPSolver` for these arguments, set up once per ``lqa`` (:mod:`lqempc.cache`)."""
+    """The :class:`LQOCPSolver` for these arguments, set up once per ``lqa`` (:mod:`lqempc.cache`).
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> lq.lq_solver(lqa, 10, "ii") is lq.lq_solver(lqa, 10, "ii")
+    True
+    """
     from .cache import array_key, cached, options_key
 
     if not isinstance(lqa, LQApproximation):

@@ -62,6 +62,17 @@ class RiccatiResult:
         Absolute threshold used for zero pivots.
     gains : tuple of (ndarray, ndarray)
         ``(K_k, k_k)`` of every stage, ``k = 0..N-1``: ``Δu_k = K_k Δx_k + k_k``.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> rr = lq.riccati_recursion(lqa, 10, "i")
+    >>> rr.strictly_convex, rr.feasible_everywhere, rr.dim
+    (True, False, 9)
+    >>> rr.reachable_basis().shape       # x_N = x̄ is reachable from a line only
+    (2, 1)
     """
 
     scheme: Scheme
@@ -117,7 +128,7 @@ def _orthonormal_rows(M: np.ndarray, rtol: float) -> np.ndarray:
 
 
 def riccati_recursion(lqa: LQApproximation, N: int, scheme) -> RiccatiResult:
-    """Backward recursion of the LQ-OCP (eq. lqr_ocp) without inequalities.
+    r"""Backward recursion of the LQ-OCP (eq. lqr_ocp) without inequalities.
 
     Parameters
     ----------
@@ -131,21 +142,37 @@ def riccati_recursion(lqa: LQApproximation, N: int, scheme) -> RiccatiResult:
 
     Notes
     -----
-    The cost-to-go ``V_{k+1}(x) = ½xᵀP_{k+1}x + p_{k+1}ᵀx`` is valid on the
-    subspace ``{D_{k+1} x = 0}`` of states from which the remaining
-    constraints can be met (``D_N = I`` in scheme (i), empty otherwise).  At
-    stage ``k``, the SVD ``D_{k+1}B = U_1 Σ V_1ᵀ`` splits the requirement
-    ``D_{k+1}(Ax + Bu) = 0`` into ``u = K_0 x + T v`` with
-    ``K_0 = -V_1 Σ^{-1} U_1ᵀ D_{k+1} A``, ``T`` an orthonormal basis of
-    ``ker D_{k+1}B`` and a free ``v``, plus the new state constraint
-    ``U_2ᵀ D_{k+1} A x = 0`` (rows of ``D_k``).  With
-    ``z = E_x x + E_v v`` and ``x⁺ = A_x x + B_v v`` the stage problem has the
-    pivot ``H_vv = E_vᵀWE_v + B_vᵀP_{k+1}B_v``; eliminating ``v`` gives
-    ``P_k = H_xx - H_vxᵀH_vv^{-1}H_vx``.  The parametrisation by
-    ``(v_0, …, v_{N-1})`` is one-to-one onto the null space of the equality
-    constraints, and eliminating ``v`` stage by stage is a congruence
-    (block LDLᵀ), so the reduced Hessian is positive definite iff every
-    ``H_vv`` is, and its inertia is the sum of the pivots' inertias.
+    The cost-to-go :math:`V_{k+1}(x) = \tfrac12 x^\top P_{k+1} x + p_{k+1}^\top x`
+    is valid on the subspace :math:`\{D_{k+1} x = 0\}` of states from which
+    the remaining constraints can be met (:math:`D_N = I` in scheme (i), empty
+    otherwise).  At stage :math:`k`, the SVD
+    :math:`D_{k+1}B = U_1 \Sigma V_1^\top` splits the requirement
+    :math:`D_{k+1}(Ax + Bu) = 0` into
+
+    .. math:: u = K_0 x + T v, \qquad K_0 = -V_1 \Sigma^{-1} U_1^\top D_{k+1} A,
+
+    with :math:`T` an orthonormal basis of :math:`\ker D_{k+1}B` and a free
+    :math:`v`, plus the new state constraint :math:`U_2^\top D_{k+1} A x = 0`
+    (rows of :math:`D_k`).  With :math:`z = E_x x + E_v v` and
+    :math:`x^+ = A_x x + B_v v` the stage problem has the pivot
+
+    .. math:: H_{vv} = E_v^\top W E_v + B_v^\top P_{k+1} B_v, \qquad
+              P_k = H_{xx} - H_{vx}^\top H_{vv}^{-1} H_{vx}.
+
+    The parametrisation by :math:`(v_0, \dots, v_{N-1})` is one-to-one onto
+    the null space of the equality constraints, and eliminating :math:`v`
+    stage by stage is a congruence (block :math:`LDL^\top`), so the reduced
+    Hessian is positive definite iff every :math:`H_{vv}` is, and its inertia
+    is the sum of the pivots' inertias.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> rr = lq.riccati_recursion(lqa, 10, "iii")
+    >>> rr.strictly_convex, rr.n_negative, round(rr.min_pivot, 4)
+    (True, 0, 0.1997)
     """
     N = check_horizon(N)
     s = as_scheme(scheme)

@@ -34,6 +34,15 @@ class SteadyState:
         Solver outcome; ``message`` also says whether the starts agreed.
     starts : tuple of dict
         One entry per start: initial guess, status, cost and optimum.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> ss = lq.solve_steady_state(lq.models.cstr())
+    >>> ss.success, round(ss.cost, 9)
+    (True, -6.0)
+    >>> sorted(ss.to_dict())[:4]
+    ['cost', 'lam', 'message', 'mu']
     """
 
     x: np.ndarray
@@ -81,7 +90,11 @@ def solve_steady_state(
     raise_on_failure: bool = False,
     sample_box=None,
 ) -> SteadyState:
-    """Solve the SOP ``min ℓ(x,u) s.t. x = f(x,u), g(x,u) <= 0`` with Ipopt.
+    r"""Solve the steady-state problem (SOP) with multi-start Ipopt.
+
+    The SOP is :math:`\min_{x,u} \ell(x,u)` subject to :math:`x = f(x,u)`
+    and :math:`g(x,u) \le 0`; its solution gives :math:`\bar x, \bar u` and
+    the multipliers :math:`\bar\lambda, \bar\mu`.
 
     Parameters
     ----------
@@ -109,10 +122,24 @@ def solve_steady_state(
 
     Notes
     -----
-    The Lagrangian is ``L̄ = ℓ + λᵀ(f - x) + μᵀ g`` (paper, after eq. L), so
-    CasADi's multiplier of the constraint ``f(x,u) - x = 0`` is ``λ̄`` with
-    no sign change, and stationarity reads
-    ``λ̄ = f_xᵀ λ̄ + ℓ_x + g_xᵀ μ̄`` and ``0 = f_uᵀ λ̄ + ℓ_u + g_uᵀ μ̄``.
+    The Lagrangian is (paper, after eq. L)
+
+    .. math:: \bar L(x, u, \lambda, \mu) = \ell(x,u) + \lambda^\top (f(x,u) - x) + \mu^\top g(x,u),
+
+    so CasADi's multiplier of the constraint :math:`f(x,u) - x = 0` is
+    :math:`\bar\lambda` with no sign change, and stationarity reads
+
+    .. math:: \bar\lambda = f_x^\top \bar\lambda + \ell_x + g_x^\top \bar\mu, \qquad
+              0 = f_u^\top \bar\lambda + \ell_u + g_u^\top \bar\mu.
+
+    Examples
+    --------
+    The paper's reactor (with the sign correction, see the README):
+
+    >>> import lqempc as lq
+    >>> ss = lq.solve_steady_state(lq.models.cstr())
+    >>> print(ss.x, ss.u, ss.lam)
+    [0.5 0.5] [12.] [-100. -200.]
     """
     nx, nu = prob.nx, prob.nu
     z = ca.SX.sym("z", nx + nu)

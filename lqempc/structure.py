@@ -29,7 +29,7 @@ def _derivative_function(prob: EconomicOCP) -> ca.Function:
 
 def euler_lagrange_residuals(prob: EconomicOCP, sol, scheme, x0, *, x_bar=None, lam_bar=None,
                              u_terminal: Optional[np.ndarray] = None) -> dict:
-    """Residuals of the discrete Euler–Lagrange equations and the rest of the KKT conditions.
+    r"""Residuals of the discrete Euler–Lagrange equations and the rest of the KKT conditions.
 
     Parameters
     ----------
@@ -55,11 +55,32 @@ def euler_lagrange_residuals(prob: EconomicOCP, sol, scheme, x0, *, x_bar=None, 
 
     Notes
     -----
-    Eq. NCO with the boundary conditions of eq. NCO_bnd, written with the
-    multiplier convention of the README (``λ_{k+1}`` multiplies ``f(x_k,u_k) - x_{k+1}``), so
-    the control condition pairs ``f_u`` with ``λ_{k+1}``.  Rows of ``g``
-    belonging to ``x_0`` are excluded (``x_0`` is fixed) and at ``k = N`` the
-    input rows refer to the auxiliary ``u_N`` (zero rows without ``h``).
+    Eq. NCO with the boundary conditions of eq. NCO_bnd, in lqempc's
+    multiplier convention (:math:`\lambda_{k+1}` multiplies
+    :math:`f(x_k,u_k) - x_{k+1}`), so the control condition pairs
+    :math:`f_u` with :math:`\lambda_{k+1}`:
+
+    .. math:: \lambda_k - f_x^\top\lambda_{k+1} - \ell_x - g_x^\top\mu_k = 0, \qquad
+              f_u^\top\lambda_{k+1} + \ell_u + g_u^\top\mu_k = 0.
+
+    Rows of :math:`g` belonging to :math:`x_0` are excluded (:math:`x_0` is
+    fixed) and at :math:`k = N` the input rows refer to the auxiliary
+    :math:`u_N` (zero rows without :math:`h`).
+
+    Examples
+    --------
+    The KKT conditions of a solution, checked without the solver:
+
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> ss = lq.solve_steady_state(prob)
+    >>> sol = lq.solve_ocp(prob, [0.3, 0.6], 10, "iii", steady_state=ss)
+    >>> res = lq.euler_lagrange_residuals(prob, sol, "iii", [0.3, 0.6], x_bar=ss.x, lam_bar=ss.lam)
+    >>> sorted(res)[:4]
+    ['adjoint', 'complementarity', 'dual_infeasibility', 'dynamics']
+    >>> bool(max(np.max(np.abs(r), initial=0.0) for r in res.values()) < 1e-8)
+    True
     """
     s = as_scheme(scheme)
     fun = _derivative_function(prob)

@@ -106,7 +106,7 @@ def run_stages(ctx: StudyContext, stages, done: "set | None" = None) -> dict:
 
     Stages in ``done`` (from a resumed report) are kept as they are.
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm  # a terminal bar: it is shown only when stderr is a tty
 
     done = done or set()
     rec = ctx.rep.setdefault("stages", {})

@@ -49,6 +49,17 @@ def grid_states(prob: EconomicOCP, n: int | Sequence[int] = 11, *, lb=None, ub=N
     lb, ub : array_like, optional
         Override the box (default: the state bounds, and the model's
         ``sample_box`` where they are infinite).
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> X = lq.grid_states(lq.models.cstr(), 3)     # 3 points per axis of [0, 1]²
+    >>> X.shape
+    (9, 2)
+    >>> print(X[:3])
+    [[0.  0. ]
+     [0.  0.5]
+     [0.  1. ]]
     """
     blo, bhi = prob.finite_box()
     lo = np.asarray(blo[:prob.nx] if lb is None else lb, float)
@@ -61,7 +72,15 @@ def grid_states(prob: EconomicOCP, n: int | Sequence[int] = 11, *, lb=None, ub=N
 
 
 def sobol_states(prob: EconomicOCP, n: int, *, seed: int = 0, lb=None, ub=None) -> np.ndarray:
-    """``n`` scrambled Sobol points in the state box, deterministic by ``seed``."""
+    """``n`` scrambled Sobol points in the state box, deterministic by ``seed``.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> X = lq.sobol_states(lq.models.cstr(), 4, seed=0)
+    >>> X.shape, bool(((X >= 0) & (X <= 1)).all())
+    ((4, 2), True)
+    """
     from scipy.stats import qmc
 
     blo, bhi = prob.finite_box()
@@ -161,7 +180,7 @@ def run_tasks(fn, payloads: list, on_result, *, executor: Optional[Executor] = N
     order).  Without ``executor`` a process pool with ``workers`` processes is
     started and shut down.  The bar shows only on a terminal and not when ``quiet``.
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm  # a terminal bar: it is shown only when stderr is a tty
 
     total = sum(weight(p) for p in payloads) + initial if total is None else total
     tty = sys.__stderr__ is not None and sys.__stderr__.isatty()
@@ -275,6 +294,17 @@ class HorizonStudy:
     steps : int
     computed, resumed : int
         Samples computed in this call, and taken from the store.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> X0 = np.array([[0.3, 0.7], [0.6, 0.4]])
+    >>> hs = lq.stabilizing_horizon(lq.models.cstr(), "ii", X0, [1, 4], serial=True, quiet=True)
+    >>> round(hs.deviation(1), 4), round(hs.deviation(4), 4)
+    (0.0568, 0.0234)
+    >>> hs.minimal_horizon(0.03)
+    4
     """
 
     scheme: Scheme
@@ -347,7 +377,7 @@ def stabilizing_horizon(prob: EconomicOCP, scheme, initial_states, N_values: Ite
                         store: Optional[str] = None, *, steps: int = 300, fixed_point_tol: float = 1e-10,
                         method: str = "sqp", quiet: bool = False, workers: Optional[int] = None,
                         serial: bool = False) -> HorizonStudy:
-    """Closed loops of one scheme for every (N, initial state); eq. Nstar_stab–Nstar_astab sampled.
+    r"""Closed loops of one scheme for every (N, initial state); eq. Nstar_stab–Nstar_astab sampled.
 
     Parameters
     ----------
@@ -380,11 +410,28 @@ def stabilizing_horizon(prob: EconomicOCP, scheme, initial_states, N_values: Ite
     Notes
     -----
     The paper approximates the minimal stabilizing horizon by
-    ``max_j N(x_0^j)`` over a sample.  For (ii) and (iii) the eventual
-    deviation ``|x̂_{N_cl} - x̄|`` is recorded per (N, x̂_0);
-    :meth:`HorizonStudy.minimal_horizon` gives the smallest ``N`` that keeps
-    it below ``ρ`` for all sampled states.  For (i) a closed loop fails when
-    its first OCP is infeasible (``x_N = x̄`` unreachable in N steps).
+    :math:`\max_j N(\hat x_0^j)` over a sample.  For (ii) and (iii) the
+    eventual deviation :math:`|\hat x_{N_{cl}} - \bar x|` is recorded per
+    :math:`(N, \hat x_0)`; :meth:`HorizonStudy.minimal_horizon` gives the
+    smallest :math:`N` that keeps it below :math:`\rho` for all sampled
+    states, and :meth:`HorizonStudy.fit` fits
+    :math:`\rho(N) \approx c\, e^{-aN}` (the paper's bound is
+    :math:`7.6\cdot 10^{-2} e^{-0.29 N}`).  For (i) a closed loop fails when
+    its first OCP is infeasible (:math:`x_N = \bar x` unreachable in
+    :math:`N` steps).
+
+    Examples
+    --------
+    Scheme (ii)'s eventual deviation ``ρ(N)`` decays exponentially in ``N``
+    (run in this process here; by default a process pool runs the samples):
+
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> X0 = np.array([[0.3, 0.7], [0.6, 0.4]])
+    >>> hs = lq.stabilizing_horizon(lq.models.cstr(), "ii", X0, [1, 2, 4], serial=True, quiet=True)
+    >>> fit = hs.fit()
+    >>> round(fit["c"], 3), round(fit["a"], 2)
+    (0.077, 0.3)
     """
     s = as_scheme(scheme)
     Ns = tuple(sorted({check_horizon(n, "each of N_values") for n in N_values}))

@@ -107,6 +107,20 @@ def canonical_adjoint(lam: np.ndarray, V: np.ndarray, lam_bar: np.ndarray) -> np
     columns, e.g. :func:`unobservable_subspace`).  Scheme (i)'s adjoint is
     unique only modulo the unobservable subspace of ``(Aᵀ, Bᵀ)``; this picks
     the one that agrees with the steady state there.
+
+    Examples
+    --------
+    The reactor's ``(Aᵀ, Bᵀ)`` has the unobservable direction ``[1, 1]/√2``;
+    only the component of ``λ`` outside it is unique in scheme (i):
+
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> V = np.array([[1.0], [1.0]]) / np.sqrt(2)
+    >>> lam_bar = np.array([-100.0, -200.0])
+    >>> lam = np.array([[-90.0, -190.0], [-100.0, -200.0]])   # λ̄ + 10·[1, 1] at k = 0
+    >>> print(lq.canonical_adjoint(lam, V, lam_bar))
+    [[-100. -200.]
+     [-100. -200.]]
     """
     lam = np.asarray(lam, float)
     V = np.asarray(V, float).reshape(lam.shape[-1], -1)

@@ -31,6 +31,13 @@ class MultiplierEstimate:
     lam_error : ndarray
         ``|λ_{N/2} - λ̄|`` against the SOP's ``λ̄`` (max norm); NaN on failed solves.
     success : ndarray of bool
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> est = lq.estimate_multiplier(lq.models.cstr(), [0.3, 0.6], horizons=(20, 80))
+    >>> est.N.tolist(), est.success.tolist()
+    ([20, 80], [True, True])
     """
 
     N: np.ndarray
@@ -47,7 +54,7 @@ class MultiplierEstimate:
 
 def estimate_multiplier(prob: EconomicOCP, x0, horizons: Sequence[int] = (10, 20, 40, 80),
                         steady_state: Optional[SteadyState] = None) -> MultiplierEstimate:
-    """Estimate ``λ̄`` as the adjoint in the middle of the turnpike of scheme (ii).
+    r"""Estimate ``λ̄`` as the adjoint in the middle of the turnpike of scheme (ii).
 
     Parameters
     ----------
@@ -61,12 +68,26 @@ def estimate_multiplier(prob: EconomicOCP, x0, horizons: Sequence[int] = (10, 20
     Notes
     -----
     Strict dissipativity implies the turnpike property: for long horizons the
-    optimal primal-dual trajectory stays near ``(x̄, ū, λ̄)`` in the middle of
-    the horizon, with a distance decaying exponentially in ``N`` (paper,
-    Summary and Outlook; Faulwasser & Zanon's earlier work).  Scheme (ii)
-    needs neither ``x̄`` nor ``λ̄``, so ``λ_{N/2}`` is an estimate of ``λ̄``
-    obtained without the SOP.  (The OCP solver object is still given the
-    SOP's steady state, but scheme (ii) uses it only for the initial guess.)
+    optimal primal-dual trajectory stays near :math:`(\bar x, \bar u, \bar\lambda)`
+    in the middle of the horizon, with a distance decaying exponentially in
+    :math:`N` (paper, Summary and Outlook).  Scheme (ii) needs neither
+    :math:`\bar x` nor :math:`\bar\lambda`, so :math:`\lambda_{N/2}` is an
+    estimate of :math:`\bar\lambda` obtained without the SOP.  (The OCP
+    solver object is still given the SOP's steady state, but scheme (ii)
+    uses it only for the initial guess.)
+
+    Examples
+    --------
+    The middle of a long scheme-(ii) horizon approaches ``λ̄ = [-100, -200]``
+    without the steady-state problem:
+
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> est = lq.estimate_multiplier(lq.models.cstr(), [0.3, 0.6], horizons=(10, 40, 80))
+    >>> print(np.round(est.lam[-1], 1))
+    [ -98.9 -198.9]
+    >>> bool(np.all(np.diff(est.lam_error) < 0))
+    True
     """
     x0 = check_state(prob, x0)
     ss = steady_state if steady_state is not None else default_steady_state(prob)

@@ -73,6 +73,17 @@ def van_de_vusse(h: float = 20.0 / 3600.0, *, method: str = "rk4", steps: int = 
     dissipativity is a question on the critical cone of that bound; and the
     ODE has four states on two time scales (the jacket reacts in about a
     minute).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> prob = lq.models.van_de_vusse()
+    >>> prob.nx, prob.nu, prob.x_names[:2]
+    (4, 2, ('c_A', 'c_B'))
+    >>> ss = lq.solve_steady_state(prob)
+    >>> print(np.round(ss.u, 2))                       # cooling on its bound Q_K <= 0
+    [25.61 -0.  ]
     """
     p = VAN_DE_VUSSE
 
@@ -143,6 +154,16 @@ def bailey(h: float = 0.2, *, method: str = "collocation", steps: int = 1) -> Ec
     optimal among steady states but not among periodic orbits (Sincic &
     Bailey 1980), so the OCP is *not* strictly dissipative at it, and the
     report should say so.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> prob = lq.models.bailey()
+    >>> prob.nx, prob.nu, prob.continuous["method"]
+    (3, 1, 'collocation')
+    >>> print(np.round(lq.solve_steady_state(prob).x, 4))
+    [0.0832 0.0846 0.1491]
     """
 
     def ode(x, u):

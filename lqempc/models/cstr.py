@@ -38,6 +38,14 @@ def cstr(h: float = 0.1) -> EconomicOCP:
     step).  With the outflow term ``- 0.01 u x_B`` of the continuous model,
     the paper's ``x̄ = [0.5, 0.5]``, ``ū = 12`` and ``λ̄ = [-100, -200]``
     hold exactly.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> ss = lq.solve_steady_state(prob)
+    >>> print(ss.x, ss.u, ss.lam)
+    [0.5 0.5] [12.] [-100. -200.]
     """
     a = 0.1 * h  # 0.01 for h = 0.1
     k = 1.2 * h  # 0.12 for h = 0.1
@@ -78,6 +86,15 @@ def cstr_chain(n_tanks: int = 4, *, each_input: bool = False, h: float = 0.1) ->
     With one input, the identical tanks make ``(A, B)`` only weakly
     controllable (repeated eigenvalues), the case the controllability check
     has to get right at scale.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr_chain(4)
+    >>> prob.nx, prob.nu
+    (8, 1)
+    >>> lq.solve_steady_state(prob).success
+    True
     """
     import casadi as ca
 

@@ -42,6 +42,15 @@ def lq_example(bound: float = 10.0) -> EconomicOCP:
 
     and the LQ approximation is the model itself:
     ``A, B`` and ``W = H``, ``w = H z̄ + h``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import lqempc as lq
+    >>> prob = lq.models.lq_example()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> bool(np.linalg.eigvalsh(lqa.W).min() < 0)      # the cost Hessian is indefinite
+    True
     """
     d = LQ_EXAMPLE_DATA
     A, B, H, hv = d["A"], d["B"], d["H"], d["h"]
@@ -71,6 +80,16 @@ def bound_active(u_max: float = 0.5) -> EconomicOCP:
     active: ``ū = u_max``, ``x̄ = 2 u_max`` and, from stationarity
     (``λ = f_x λ + ℓ_x``, ``0 = ℓ_u + f_u λ + μ``),
     ``λ̄ = 4 (x̄ - 2)`` and ``μ̄ = -2 ū - λ̄`` (3 for ``u_max = 0.5``).
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.bound_active()
+    >>> ss = lq.solve_steady_state(prob)
+    >>> print(ss.x, ss.u, ss.mu[prob.g_names().index("u[0] <= ub")])
+    [1.] [0.5] 3.0
+    >>> [prob.g_names()[i] for i in lq.linearize(prob, ss).active_rows()]
+    ['u[0] <= ub']
     """
 
     def dynamics(x, u):
@@ -118,6 +137,14 @@ def indefinite_storage(bound: float = 10.0) -> EconomicOCP:
     convex for every ``N``; in schemes (ii)/(iii) the terminal term
     ``-½x_NᵀPx_N`` left over by the rotation makes it non-convex (for this
     data at every ``N``, ``N = 1`` included), and no storage ``P ⪰ 0`` exists.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.indefinite_storage()
+    >>> lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    >>> round(lq.quadratic_storage(lqa, psd=False).margin, 3)
+    0.477
     """
     d = INDEFINITE_STORAGE_DATA
     A, B, hv = d["A"], d["B"], d["h"]
@@ -151,6 +178,14 @@ def active_indefinite(u2_max: float = 1.0) -> EconomicOCP:
     ``W̃(P)`` is indefinite for every ``P``; on the critical cone
     ``Δu_2 = 0`` the rotated Hessian is ``diag(2, 2) + rot(P)`` restricted,
     positive definite for ``P = 0``.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.active_indefinite()
+    >>> ss = lq.solve_steady_state(prob)
+    >>> print(ss.x, ss.u)
+    [1.6] [0.8 1. ]
     """
 
     def dynamics(x, u):
