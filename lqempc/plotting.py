@@ -248,7 +248,11 @@ def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=Non
     fig, axs = plt.subplots(1, len(pairs), figsize=(4.3 * len(pairs) + 1.4, 4.4), squeeze=False,
                             layout="constrained")
     axs = axs[0]
-    levels = np.unique(vals[feas]).astype(int) if feas.any() else np.array([0])
+    # every integer between the smallest and largest N gets a band, present or not,
+    # so equal steps of N are equal steps of the colour bar
+    levels = (np.arange(int(vals[feas].min()), int(vals[feas].max()) + 1) if feas.any()
+              else np.array([0]))
+    ticks = levels[::int(np.ceil(len(levels) / 12))]
     bounds = np.concatenate([levels - 0.5, [levels[-1] + 0.5]])
     cmap = plt.get_cmap("viridis", max(len(levels), 2))
     norm = BoundaryNorm(bounds, cmap.N)
@@ -266,7 +270,7 @@ def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=Non
         ax.set_ylabel(labels[j])
         ax.grid(alpha=0.2)
     if sc is not None:
-        cb = fig.colorbar(sc, ax=list(axs), ticks=levels, label=r"$N^0_{\bar x}(\hat x)$", pad=0.02)
+        cb = fig.colorbar(sc, ax=list(axs), ticks=ticks, label=r"$N^0_{\bar x}(\hat x)$", pad=0.02)
         cb.ax.tick_params(labelsize=7)
     handles, labs = axs[0].get_legend_handles_labels()
     if handles:
@@ -286,7 +290,7 @@ def plot_deviation_fit(N_values, deviations, fit=None, paper=(7.6e-2, 0.29)):
     >>> fig.axes[0].get_yscale()
     'log'
     """
-    from matplotlib.ticker import LogLocator, MaxNLocator
+    from matplotlib.ticker import LogFormatterSciNotation, LogLocator, MaxNLocator, NullFormatter
 
     plt = _plt()
     N = np.asarray(N_values, float)
@@ -304,7 +308,14 @@ def plot_deviation_fit(N_values, deviations, fit=None, paper=(7.6e-2, 0.29)):
                     label=rf"paper ${paper[0]:.2g}\,e^{{-{paper[1]:.2f}N}}$")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.yaxis.set_major_locator(LogLocator(base=10, numticks=12))
-    ax.yaxis.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10) * 0.1, numticks=12))
+    decades = np.log10(d[ok].max() / d[ok].min()) if ok.sum() > 1 else 0.0
+    if decades < 2.5:  # few decades: label 2× and 5× too, or the axis may show one label only
+        ax.yaxis.set_minor_locator(LogLocator(base=10, subs=(2.0, 5.0), numticks=12))
+        ax.yaxis.set_minor_formatter(LogFormatterSciNotation(labelOnlyBase=False,
+                                                             minor_thresholds=(np.inf, np.inf)))
+    else:
+        ax.yaxis.set_minor_locator(LogLocator(base=10, subs=np.arange(2, 10) * 0.1, numticks=12))
+        ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("horizon N")
     ax.set_ylabel(r"eventual deviation $\rho = |x - \bar x|$")
     ax.set_title("Scheme (ii): practical stability")
