@@ -251,6 +251,8 @@ def bench_scale(repeats: int) -> None:
                                           {"ipopt": {"print_level": 0}, "print_time": False}))
         print(f"{2 * n_t:>4} {N:>4} {t_l:>14.2f} {t_p:>17.2f} {t_l / t_p:>6.1f}")
 
+    bench_scale_closed_loop(repeats)
+
     print("\nLQ feedback (Riccati) and LQ-QP set-up over N, nx = 8")
     print(f"{'N':>5} {'lq_feedback [ms]':>17} {'LQOCPSolver set-up [ms]':>24}")
     prob = lq.models.cstr_chain(4)
@@ -272,6 +274,57 @@ def bench_scale(repeats: int) -> None:
         tc.append(t)
         print(f"{N:>5} {t:>8.2f} s")
     print(f"growth exponent over N: {_exponent(Ns, tc):.2f}")
+
+
+def _plain_ocp(prob, N, ss):
+    """The scheme (iii) OCP as a user would write it for plain CasADi/Ipopt: SX, multiple shooting."""
+    import casadi as ca
+
+    xhat = ca.SX.sym("xhat", prob.nx)
+    nlp = _plain_nlp(prob, N, ss)
+    X0 = nlp["x"][:prob.nx]
+    nlp.update(p=xhat, g=ca.vertcat(X0 - xhat, nlp["g"]))
+    S = ca.nlpsol("plain", "ipopt", nlp, {"ipopt": {"print_level": 0, "sb": "yes"}, "print_time": False})
+    lbx = np.concatenate([np.tile(prob.x_lb, N + 1), np.tile(prob.u_lb, N)])
+    ubx = np.concatenate([np.tile(prob.x_ub, N + 1), np.tile(prob.u_ub, N)])
+    lbx[:prob.nx], ubx[:prob.nx] = -np.inf, np.inf
+    return S, lbx, ubx
+
+
+def bench_scale_closed_loop(repeats: int) -> None:
+    """Closed-loop step, prebuilt solvers: lqempc's default against plain warm-started Ipopt."""
+    steps = 50
+    print(f"\nClosed loop, reactor chain, scheme (iii), {steps} steps, median step time, prebuilt solvers")
+    print(f"{'nx':>4} {'N':>4} {'plain Ipopt [ms]':>17} {'lqempc [ms]':>12} {'speed-up':>9} {'max |Δu|':>9}")
+    for n_t in (1, 4, 16, 32):
+        prob = lq.models.cstr_chain(n_t)
+        ss = lq.solve_steady_state(prob, n_starts=2)
+        x0 = 0.9 * ss.x + 0.05
+        for N in (20, 100):
+            S, lbx, ubx = _plain_ocp(prob, N, ss)
+            nx, nu = prob.nx, prob.nu
+            x, w, tp, up = x0.copy(), None, [], []
+            for _ in range(steps):
+                guess = w if w is not None else np.concatenate([np.tile(ss.x, N + 1), np.tile(ss.u, N)])
+                t0 = time.perf_counter()
+                r = S(x0=guess, p=x, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+                tp.append(time.perf_counter() - t0)
+                z = np.asarray(r["x"]).ravel()
+                X, U = z[:(N + 1) * nx].reshape(N + 1, nx), z[(N + 1) * nx:].reshape(N, nu)
+                up.append(U[0].copy())
+                w = np.concatenate([X[1:].ravel(), X[-1], U[1:].ravel(), U[-1]])  # shifted primal guess
+                x = np.asarray(prob.f(x, U[0]), float).ravel()
+            solver = lq.OCPSolver(prob, N, "iii", ss)
+            x, guess, tl, ul = x0.copy(), None, [], []
+            for _ in range(steps):
+                sol = solver.solve(x, warm_start=guess)
+                tl.append(sol.solve_time)
+                ul.append(sol.u[0].copy())
+                guess = lq.shift_solution(sol)
+                x = np.asarray(prob.f(x, sol.u[0]), float).ravel()
+            a, b = statistics.median(tp), statistics.median(tl)
+            du = np.abs(np.array(up) - np.array(ul)).max()
+            print(f"{nx:>4} {N:>4} {1e3 * a:>17.2f} {1e3 * b:>12.2f} {a / b:>9.1f} {du:>9.1e}")
 
 
 def _plain_nlp(prob, N, ss) -> dict:

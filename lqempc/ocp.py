@@ -268,14 +268,15 @@ class OCPSolver:
             st = storage if storage is not None else storage_for(linearize(prob, ss), psd=True)
             if st.convexifies:
                 self.P = st.P
+                nlp = self._nlp(self.P)
                 opts = {"qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False,
                                                            "error_on_fail": False},
                         "print_time": False, "print_header": False, "print_iteration": False,
                         "print_status": False, "max_iter": 50, "tol_pr": 1e-9, "tol_du": 1e-9,
-                        "min_step_size": 1e-16, "error_on_fail": False}
+                        "min_step_size": 1e-16, "error_on_fail": False,
+                        "hess_lag": self._hess_lag(self.P), "jac_fg": self._jac_fg(nlp)}
                 opts.update(sqp_options or {})
-                self._sqp = ca.nlpsol(f"ocp_sqp_{self.scheme.value}_{N}", "sqpmethod",
-                                      self._nlp(self.P), opts)
+                self._sqp = ca.nlpsol(f"ocp_sqp_{self.scheme.value}_{N}", "sqpmethod", nlp, opts)
             else:
                 self.method = "ipopt"
                 self.note = (f"no convexifying storage (SDP {st.status}, margin {st.margin:.3g}): "
@@ -283,38 +284,100 @@ class OCPSolver:
         if self.method == "ipopt":
             self._build_ipopt()
 
+    def _stage(self, P: Optional[np.ndarray]) -> ca.Function:
+        """``(x, u) -> (f, ℓ + rotation, h)`` of one stage in SX, expanded once for every N."""
+        prob, xb = self.prob, self.steady_state.x
+        x, u = ca.SX.sym("x", prob.nx), ca.SX.sym("u", prob.nu)
+        fx, ell = prob.f(x, u), prob.ell(x, u)
+        if P is not None:
+            ell += 0.5 * ca.bilin(P, x - xb, x - xb) - 0.5 * ca.bilin(P, fx - xb, fx - xb)
+        return ca.Function("stage", [x, u], [fx, ell, prob.h(x, u)])
+
+    @staticmethod
+    def _jac_fg(nlp: dict) -> ca.Function:
+        """``(x, p) -> (f, ∇f, g, ∂g/∂x)`` in SX, for sqpmethod.
+
+        CasADi's own ``nlp_jac_fg`` differentiates ``[f; g]`` together, and
+        the dense row of the rotated ``f`` makes that 1.1 s at nx = 32; the
+        gradient and the Jacobian taken apart cost 0.15 s and 0.01 s.
+        """
+        F = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]).expand()
+        w, p = ca.SX.sym("w", F.size1_in(0)), ca.SX.sym("p", F.size1_in(1))
+        f, g = F(w, p)
+        return ca.Function("nlp_jac_fg", [w, p], [f, ca.gradient(f, w), g, ca.jacobian(g, w)],
+                           ["x", "p"], ["f", "grad_f_x", "g", "jac_g_x"])
+
+    def _hess_lag(self, P: Optional[np.ndarray]) -> ca.Function:
+        """The NLP's Lagrangian Hessian (full, as sqpmethod wants it), assembled stage by stage.
+
+        The Lagrangian ``σ J + lam_gᵀ g`` is a sum over stages, so its Hessian
+        is block diagonal in the variables ``(x_k, u_k)`` and ``(x_N, u_N)``:
+        one SX Hessian of a single stage, mapped over the horizon and
+        permuted into the layout, then expanded.  CasADi's own symbolic
+        Hessian of the rotated NLP finds the same blocks but scales badly with
+        their density (3.5 s at nx = 32, N = 20); this is linear in N.
+        """
+        prob, L, N = self.prob, self.layout, self.N
+        nx, nu, nh = prob.nx, prob.nu, prob.nh
+        x, u, sig = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("sigma")
+        lam, mu = ca.SX.sym("lam", nx), ca.SX.sym("mu", nh)
+        fx, ell, hx = self._stage(P)(x, u)
+        z = ca.vertcat(x, u)
+        stage = ca.Function("stage_hess", [x, u, sig, lam, mu],
+                            [ca.densify(ca.hessian(sig * ell + ca.dot(lam, fx) + ca.dot(mu, hx), z)[0])])
+        zT = ca.vertcat(x, u) if L.aux else x
+        term = sig * 0.5 * ca.bilin(P, x, x) if P is not None and self.scheme is not Scheme.TERMINAL_EQUALITY else 0
+        if L.aux:
+            term += ca.dot(mu, prob.h(x, u))
+        terminal = ca.Function("terminal_hess", [x, u, sig, mu],
+                               [ca.densify(ca.hessian(term + 0 * ca.sum1(zT), zT)[0])])
+        w, p = ca.MX.sym("w", L.nw), ca.MX.sym("p", nx)
+        s, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", L.ng)
+        X = ca.reshape(w[:L.nX], nx, N + 1)
+        U = ca.reshape(w[L.nX:L.nX + L.nU], nu, N)
+        LAM = ca.reshape(lg[L.i_dyn], nx, N)
+        MU = ca.reshape(lg[L.i_h], nh, N + 1) if nh else ca.MX(0, N + 1)
+        uN = w[L.nX + L.nU:] if L.aux else ca.MX.zeros(nu)
+        blocks = ca.horzsplit(stage.map(N)(X[:, :N], U, s, LAM, MU[:, :N]), nx + nu)
+        blocks.append(terminal(X[:, N], uN, s, MU[:, N]))
+        # variable order of the block diagonal: (x_k, u_k) per stage, then (x_N, u_N)
+        order = np.concatenate([np.r_[k * nx:(k + 1) * nx, L.nX + k * nu:L.nX + (k + 1) * nu] for k in range(N)]
+                               + [np.r_[N * nx:(N + 1) * nx, L.nX + L.nU:L.nw]])
+        inv = np.argsort(order)
+        H = ca.diagcat(*blocks)[inv.tolist(), inv.tolist()]
+        return ca.Function("nlp_hess_l", [w, p, s, lg], [H],
+                           ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]).expand()
+
     def _nlp(self, P: Optional[np.ndarray]) -> dict:
-        """The NLP in the layout of :class:`_Layout`, rotated by ``P`` when given."""
+        """The NLP in the layout of :class:`_Layout`, rotated by ``P`` when given.
+
+        The stages are one SX function mapped over the horizon inside an MX
+        graph, so the graph's size does not grow with the density of ``P``.
+        The SQP gets its derivatives from :meth:`_hess_lag` and
+        :meth:`_jac_fg`; Ipopt expands the (unrotated) graph to SX.
+        """
         prob, ss, L, N = self.prob, self.steady_state, self.layout, self.N
         nx, nu = prob.nx, prob.nu
-        w = ca.SX.sym("w", L.nw)
-        xhat = ca.SX.sym("xhat", nx)
-        X = [w[k * nx:(k + 1) * nx] for k in range(N + 1)]
-        U = [w[L.nX + k * nu: L.nX + (k + 1) * nu] for k in range(N)]
-        uN = w[L.nX + L.nU:] if L.aux else None
-        J = 0
-        dyn, hs = [], []
-        for k in range(N):
-            fk = prob.f(X[k], U[k])
-            J += prob.ell(X[k], U[k])
-            if P is not None:
-                J += 0.5 * ca.bilin(P, X[k] - ss.x, X[k] - ss.x) - 0.5 * ca.bilin(P, fk - ss.x, fk - ss.x)
-            dyn.append(fk - X[k + 1])
-            hs.append(prob.h(X[k], U[k]))
-        if L.aux:
-            hs.append(prob.h(X[N], uN))
+        w = ca.MX.sym("w", L.nw)
+        xhat = ca.MX.sym("xhat", nx)
+        X = ca.reshape(w[:L.nX], nx, N + 1)
+        U = ca.reshape(w[L.nX:L.nX + L.nU], nu, N)
+        F, ell, H = self._stage(P).map(N)(X[:, :N], U)
+        J = ca.sum2(ell)
         if self.scheme is Scheme.LINEAR_PENALTY:
-            J += ca.dot(ss.lam, X[N])
+            J += ca.dot(ss.lam, X[:, N])
         if P is not None and self.scheme is not Scheme.TERMINAL_EQUALITY:
-            J += 0.5 * ca.bilin(P, X[N] - ss.x, X[N] - ss.x)
-        g = [xhat - X[0]] + dyn + hs
+            J += 0.5 * ca.bilin(P, X[:, N] - ss.x, X[:, N] - ss.x)
+        g = [xhat - X[:, 0], ca.vec(F - X[:, 1:])]
+        if L.aux:
+            g += [ca.vec(H), prob.h(X[:, N], w[L.nX + L.nU:])]
         if self.scheme is Scheme.TERMINAL_EQUALITY:
-            g.append(X[N] - ss.x)
+            g.append(X[:, N] - ss.x)
         return {"x": w, "p": xhat, "f": J, "g": ca.vertcat(*g)}
 
     def _build_ipopt(self) -> None:
         if self._ipopt is None:
-            opts = {"ipopt": self._ipopt_opts, "print_time": False, "error_on_fail": False}
+            opts = {"ipopt": self._ipopt_opts, "print_time": False, "error_on_fail": False, "expand": True}
             self._ipopt = ca.nlpsol(f"ocp_{self.scheme.value}_{self.N}", "ipopt", self._nlp(None), opts)
 
     def initial_guess(self, x0: np.ndarray) -> np.ndarray:

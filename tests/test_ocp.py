@@ -185,3 +185,39 @@ def test_bad_horizon(cstr, cstr_ss, N):
 def test_bad_scheme(cstr, cstr_ss):
     with pytest.raises(ModelError, match="unknown scheme"):
         lq.solve_ocp(cstr, [0.5, 0.5], 5, "iv", steady_state=cstr_ss)
+
+
+def _h_model():
+    """Two states, two inputs, a nonlinear path constraint h (so the auxiliary u_N exists)."""
+    import casadi as ca
+
+    return lq.EconomicOCP(lambda x, u: ca.vertcat(0.8 * x[0] + 0.1 * x[1] * u[0], 0.9 * x[1] + u[1] ** 2),
+                          lambda x, u: -x[0] * x[1] + u[0] ** 2 + 0.5 * u[1] ** 2 - u[0] * x[0],
+                          2, 2, x_bounds=([-5, -5], [5, 5]), u_bounds=([-5, -5], [5, 5]),
+                          constraints=lambda x, u: ca.vertcat(x[0] ** 2 + u[1] - 4, x[1] * u[0] - 3))
+
+
+@pytest.mark.parametrize("model", ["chain", "h"])
+@pytest.mark.parametrize("scheme", ["i", "ii", "iii"])
+def test_stagewise_derivatives_equal_casadis(model, scheme):
+    """The SQP's hand-assembled Lagrangian Hessian and Jacobians equal CasADi's AD of the same NLP."""
+    import casadi as ca
+
+    prob = lq.models.cstr_chain(2) if model == "chain" else _h_model()
+    ss = lq.solve_steady_state(prob)
+    S = lq.OCPSolver(prob, 5, scheme, ss, method="ipopt")
+    rng = np.random.default_rng(3)
+    P = rng.standard_normal((prob.nx, prob.nx))
+    P = P + P.T  # any symmetric storage: the identity of the derivatives does not need P ⪰ 0
+    nlp = S._nlp(P)
+    w, p = nlp["x"], nlp["p"]
+    sig, lg = ca.MX.sym("s"), ca.MX.sym("lg", nlp["g"].shape[0])
+    ref_h = ca.Function("h", [w, p, sig, lg], [ca.hessian(sig * nlp["f"] + ca.dot(lg, nlp["g"]), w)[0]])
+    ref_j = ca.Function("j", [w, p], [nlp["f"], ca.gradient(nlp["f"], w), nlp["g"], ca.jacobian(nlp["g"], w)])
+    H, J = S._hess_lag(P), S._jac_fg(nlp)
+    for _ in range(3):
+        a = [rng.standard_normal(w.shape[0]), rng.standard_normal(prob.nx)]
+        b = [rng.standard_normal(), rng.standard_normal(nlp["g"].shape[0])]
+        assert float(ca.norm_inf(H(*a, *b) - ref_h(*a, *b))) < 1e-10
+        for mine, ref in zip(J(*a), ref_j(*a)):
+            assert float(ca.norm_inf(mine - ref)) < 1e-10
