@@ -13,7 +13,7 @@ from .riccati import riccati_recursion
 from .systems import unobservable_subspace
 from .ocp import ocp_solver
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon
-from .qp import lq_solver
+from .qp import lq_solver, riccati_solution
 from .steady_state import SteadyState, default_steady_state
 
 __all__ = ["LQComparison", "compare_lq_nl", "default_directions", "fit_order", "reachable_directions"]
@@ -131,7 +131,7 @@ def fit_order(radii: np.ndarray, errors: np.ndarray, floor: float = 1e-9) -> flo
 
 def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[SteadyState] = None, *,
                   radii: Optional[Sequence[float]] = None, directions: Optional[np.ndarray] = None,
-                  solver: str = "clarabel", lqa: Optional[LQApproximation] = None) -> LQComparison:
+                  solver: str = "auto", lqa: Optional[LQApproximation] = None) -> LQComparison:
     r"""Compare LQ-OCP and nonlinear OCP solutions for shrinking ``|x̂ - x̄|``.
 
     Parameters
@@ -145,8 +145,11 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
         a factor 100, logarithmically spaced.
     directions : array_like, optional
         Rows are directions (normalised here); default :func:`default_directions`.
-    solver : {"clarabel", "osqp"}
-        QP solver of the LQ-OCP.
+    solver : {"auto", "clarabel", "osqp"}
+        Solver of the LQ-OCP.  ``"auto"``: in schemes (ii) and (iii) the
+        exact Riccati solution wherever it certifies that no inequality is
+        active (:func:`solve_lq_ocp` with ``solver="riccati"``), Clarabel
+        elsewhere and in scheme (i).
 
     Returns
     -------
@@ -188,24 +191,34 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
     if s is Scheme.TERMINAL_EQUALITY:
         D, excluded = reachable_directions(lqa, N, D)
         V = unobservable_subspace(lqa.A, lqa.B)
-    lqs = lq_solver(lqa, N, s, solver)  # raises SolverError when the LQ-OCP is not convex
+    auto = solver == "auto"
+    lqs = lq_solver(lqa, N, s, "clarabel" if auto else solver)  # SolverError when the LQ-OCP is not convex
+    fast = auto and s is not Scheme.TERMINAL_EQUALITY
     nl = ocp_solver(prob, N, s, ss, storage=storage_for(lqa, psd=True))
     proj = np.eye(prob.nx) - V @ V.T if V is not None and V.shape[1] else None
     keys = QUANTITIES + ("mu",) + (("lam_raw",) if proj is not None else ())
     errors = {k: np.full(radii.size, np.nan) for k in keys}
     failures, samples = [], []
-    for i, r in enumerate(radii):
-        for d in D:
+    # along each direction from the largest radius down, each nonlinear solve warm-started
+    # from the previous one (a far better guess than the steady state, and than the LQ solution)
+    for j, d in enumerate(D):
+        prev = None
+        for i, r in enumerate(radii):
             x0 = ss.x + r * d
             if np.any(x0 < prob.x_lb) or np.any(x0 > prob.x_ub):
                 continue
-            a = nl.solve(x0)
-            b = lqs.solve(x0)
+            a = nl.solve(x0, warm_start=prev)
+            if not a.success and prev is not None:
+                a = nl.solve(x0)
+            prev = a if a.success else None
+            b = riccati_solution(lqa, x0, N, s) if fast else None
+            if b is None or not b.success:  # an inequality is active: the QP
+                b = lqs.solve(x0)
             bad = [(name, sol) for name, sol in (("nonlinear", a), ("lq", b)) if not sol.success]
             if bad:
                 for name, sol in bad:
                     failures.append({"radius": float(r), "direction": d.tolist(), "problem": name,
-                                     "status": sol.status})
+                                     "status": sol.status, "order": (i, j)})
                 continue
             dlam = a.lam - b.lam
             e = {"x": np.abs(a.x - b.x).max(), "u": np.abs(a.u - b.u).max(), "lam": np.abs(dlam).max(),
@@ -213,9 +226,12 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
             if proj is not None:
                 e["lam_raw"] = e["lam"]
                 e["lam"] = np.abs(dlam @ proj.T).max()
-            samples.append({"radius": float(r), "direction": d.tolist(), **{k: float(v) for k, v in e.items()}})
+            samples.append({"radius": float(r), "direction": d.tolist(), "order": (i, j),
+                            **{k: float(v) for k, v in e.items()}})
             for k in keys:
                 errors[k][i] = e[k] if np.isnan(errors[k][i]) else max(errors[k][i], e[k])
+    for rows in (failures, samples):  # radius by radius, as before
+        rows.sort(key=lambda row: row.pop("order"))
     order = {k: fit_order(radii, errors[k]) for k in keys}
     return LQComparison(radii=radii, errors=errors, order=order, scheme=s, N=N, directions=D,
                         failures=failures, samples=samples, excluded=excluded, unobservable_basis=V)

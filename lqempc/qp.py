@@ -311,8 +311,10 @@ def riccati_solution(lqa: LQApproximation, x0, N: int, scheme, *, tol: float = 1
     x0 = np.asarray(x0, float).reshape(-1)
     if x0.shape != (lqa.nx,) or not np.all(np.isfinite(x0)):
         raise ModelError(f"x0 must be a finite vector of length {lqa.nx}, got {x0!r}")
+    from .cache import cached
+
     t0 = time.perf_counter()
-    rr = riccati_recursion(lqa, N, s)
+    rr = cached(lqa, (N, s.value), lambda: riccati_recursion(lqa, N, s), "RiccatiRecursion")
     if not rr.strictly_convex:
         from .convexity import lq_ocp_convexity
 

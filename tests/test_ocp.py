@@ -197,12 +197,17 @@ def _h_model():
                           constraints=lambda x, u: ca.vertcat(x[0] ** 2 + u[1] - 4, x[1] * u[0] - 3))
 
 
+@pytest.mark.parametrize("dense", [False, True], ids=["sx", "matrix-products"])
 @pytest.mark.parametrize("model", ["chain", "h"])
 @pytest.mark.parametrize("scheme", ["i", "ii", "iii"])
-def test_stagewise_derivatives_equal_casadis(model, scheme):
-    """The SQP's hand-assembled Lagrangian Hessian and Jacobians equal CasADi's AD of the same NLP."""
+def test_stagewise_derivatives_equal_casadis(model, scheme, dense, monkeypatch):
+    """The SQP's hand-assembled Lagrangian Hessian and Jacobians equal CasADi's AD of the same NLP,
+    in both forms of the rotation's Hessian (SX, and matrix products used from DENSE_MX_NX states)."""
     import casadi as ca
 
+    import lqempc.ocp
+
+    monkeypatch.setattr(lqempc.ocp, "DENSE_MX_NX", 1 if dense else 10 ** 6)
     prob = lq.models.cstr_chain(2) if model == "chain" else _h_model()
     ss = lq.solve_steady_state(prob)
     S = lq.OCPSolver(prob, 5, scheme, ss, method="ipopt")
@@ -214,7 +219,7 @@ def test_stagewise_derivatives_equal_casadis(model, scheme):
     sig, lg = ca.MX.sym("s"), ca.MX.sym("lg", nlp["g"].shape[0])
     ref_h = ca.Function("h", [w, p, sig, lg], [ca.hessian(sig * nlp["f"] + ca.dot(lg, nlp["g"]), w)[0]])
     ref_j = ca.Function("j", [w, p], [nlp["f"], ca.gradient(nlp["f"], w), nlp["g"], ca.jacobian(nlp["g"], w)])
-    H, J = S._hess_lag(P), S._jac_fg(nlp)
+    H, J = S._hess_lag(P), S._jac_fg(nlp, P)
     for _ in range(3):
         a = [rng.standard_normal(w.shape[0]), rng.standard_normal(prob.nx)]
         b = [rng.standard_normal(), rng.standard_normal(nlp["g"].shape[0])]
