@@ -245,8 +245,8 @@ def bench_scale(repeats: int) -> None:
         prob = lq.models.cstr_chain(n_t)
         ss = lq.solve_steady_state(prob, n_starts=2)
         lqa = lq.linearize(prob, ss)
-        quadratic_storage(lqa)  # the storage is not part of the build here
-        _, t_l = _timed(lambda: lq.OCPSolver(prob, N, "iii", ss, storage=lq.storage_for(lqa)))
+        st = lq.storage_for(lqa)  # the storage is not part of the build here
+        _, t_l = _timed(lambda: lq.OCPSolver(prob, N, "iii", ss, storage=st))
         _, t_p = _timed(lambda: ca.nlpsol("p", "ipopt", _plain_nlp(prob, N, ss),
                                           {"ipopt": {"print_level": 0}, "print_time": False}))
         print(f"{2 * n_t:>4} {N:>4} {t_l:>14.2f} {t_p:>17.2f} {t_l / t_p:>6.1f}")

@@ -285,15 +285,24 @@ def check_sampled_dissipativity(prob, ss, lqa, st: QuadraticStorage, n_samples: 
 
 
 def check_lq_convex(lqa, N: int) -> Check:
-    """Exact convexity of the LQ-OCP per scheme for the horizons ``1..N`` (Riccati pivots)."""
+    """Exact convexity of the LQ-OCP per scheme for the horizons ``1..N`` (Riccati pivots).
+
+    The recursion runs backwards from the same terminal condition whatever the
+    horizon, so the horizon-``n`` problem has the last ``n`` stage pivots of
+    the horizon-``N`` one: one recursion per scheme decides every ``n <= N``.
+    """
     from .convexity import lq_ocp_convexity
+    from .riccati import riccati_recursion
 
     per = {}
     for s in Scheme:
-        vs = [lq_ocp_convexity(lqa, n, s, eigenvalue=(n == N)) for n in range(1, N + 1)]
+        rr = riccati_recursion(lqa, N, s)
+        good = [bool(np.all(e > rr.tolerance)) for e in rr.pivot_eigenvalues]  # stage 0 first
+        suffix_ok = np.flip(np.cumprod(np.flip(good))).astype(bool)  # stages k..N-1 all positive
+        at_N = lq_ocp_convexity(lqa, N, s)
         per[s.value] = {"tested": list(range(1, N + 1)),
-                        "strictly_convex": [v.N for v in vs if v.strictly_convex],
-                        "at_N": vs[-1].to_dict(), "evidence": vs[-1].evidence()}
+                        "strictly_convex": [n for n in range(1, N + 1) if suffix_ok[N - n]],
+                        "at_N": at_N.to_dict(), "evidence": at_N.evidence()}
     ok = all(N in d["strictly_convex"] for d in per.values())
 
     def span(d):

@@ -207,7 +207,9 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
             x0 = ss.x + r * d
             if np.any(x0 < prob.x_lb) or np.any(x0 > prob.x_ub):
                 continue
-            a = nl.solve(x0, warm_start=prev)
+            # not in scheme (i): its x_N = x̄ is rank-deficient wherever (A, B) has uncontrollable
+            # modes, and a failing warm-started SQP there spends seconds in qrqp before Ipopt takes over
+            a = nl.solve(x0, warm_start=prev if s is not Scheme.TERMINAL_EQUALITY else None)
             if not a.success and prev is not None:
                 a = nl.solve(x0)
             prev = a if a.success else None

@@ -270,8 +270,10 @@ class OCPSolver:
             if st.convexifies:
                 self.P = st.P
                 nlp = self._nlp(self.P)
+                # qrqp's iteration cap: a QP that needs more is a failing SQP, which Ipopt then
+                # takes over (uncapped, a singular KKT matrix kept qrqp busy for seconds)
                 opts = {"qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False,
-                                                           "error_on_fail": False},
+                                                           "error_on_fail": False, "max_iter": 200},
                         "print_time": False, "print_header": False, "print_iteration": False,
                         "print_status": False, "max_iter": 50, "tol_pr": 1e-9, "tol_du": 1e-9,
                         "min_step_size": 1e-16, "error_on_fail": False,

@@ -179,3 +179,23 @@ def test_critical_cone_convexification_is_exact(active, solver, scheme):
     np.testing.assert_allclose(qp.mu, nl.mu, atol=1e-5)
     res = euler_lagrange_residuals(lq_model(lqa), qp, scheme, x0, x_bar=ss.x, lam_bar=ss.lam)
     assert max_residual(res) < 1e-6
+
+
+def test_convexity_for_every_horizon_from_one_recursion():
+    """check_lq_convex reads every horizon off one recursion; it equals one decision per horizon."""
+    import casadi as ca
+
+    from lqempc.assumptions import check_lq_convex
+
+    def ode(x, u):
+        return ca.vertcat(u[0] * (1 - x[0]) - x[0], -u[0] * x[1] + x[0] - 0.5 * x[1])
+
+    # a running cost made concave in the input: convex for short horizons only
+    prob = lq.EconomicOCP.from_ode(ode, lambda x, u: -2 * u[0] * x[1] + 0.5 * u[0] - 0.02 * (u[0] - 1.1445) ** 2,
+                                   nx=2, nu=1, h=0.25, x_bounds=([0, 0], [1, 1]), u_bounds=([0], [4]))
+    lqa = lq.linearize(prob, lq.solve_steady_state(prob))
+    chk = check_lq_convex(lqa, 12)
+    for s in lq.Scheme:
+        direct = [n for n in range(1, 13) if lq.lq_ocp_convexity(lqa, n, s).strictly_convex]
+        assert chk.data["per_scheme"][s.value]["strictly_convex"] == direct
+        assert 0 < len(direct) < 12  # the verdict does change with N here
