@@ -29,7 +29,7 @@ from scipy.linalg import solve_discrete_are
 
 from .lq import LQApproximation
 
-__all__ = ["riccati_storage", "riccati_margin_at"]
+__all__ = ["riccati_storage", "riccati_margin_at", "frequency_bound"]
 
 
 def _dare(A, B, W, t):
@@ -61,6 +61,55 @@ def riccati_margin_at(A, B, W, t) -> Optional[np.ndarray]:
     return None if X is None else -X
 
 
+def frequency_bound(A, B, W, n_freq: int = 48, refine: int = 24) -> float:
+    """An upper bound on the margin from the frequency domain, ``O(n³)`` per frequency.
+
+    Along ``x_k = z^k x``, ``u_k = z^k u`` with ``|z| = 1`` and
+    ``x = (zI - A)^{-1} B u`` the rotation by any storage vanishes, so a
+    margin ``t`` needs ``M(z)ᴴ W M(z) ⪰ t M(z)ᴴ M(z)`` with
+    ``M(z) = [(zI - A)^{-1} B; I]`` (the Kalman–Yakubovich–Popov frequency
+    condition).  The smallest generalised eigenvalue over a grid of
+    ``ω ∈ [0, π]``, refined around its minimiser by golden sections, bounds
+    the margin from above at every sampled ``ω``.
+    """
+    import scipy.linalg as sla
+
+    nx, nu = B.shape
+    if nu == 0:  # every input fixed (a critical cone of active input bounds): no frequency condition
+        return np.inf
+    I = np.eye(nx)
+
+    def at(omega: float) -> float:
+        z = np.exp(1j * omega)
+        try:
+            G = np.linalg.solve(z * I - A, B)
+        except np.linalg.LinAlgError:
+            return np.inf
+        M = np.vstack([G, np.eye(nu)])
+        Phi, Psi = M.conj().T @ W @ M, M.conj().T @ M
+        return float(sla.eigh(0.5 * (Phi + Phi.conj().T), 0.5 * (Psi + Psi.conj().T), eigvals_only=True)[0])
+
+    grid = np.linspace(0.0, np.pi, n_freq)
+    vals = np.array([at(w) for w in grid])
+    j = int(np.argmin(vals))
+    a, b = grid[max(j - 1, 0)], grid[min(j + 1, n_freq - 1)]
+    g = (np.sqrt(5) - 1) / 2
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = at(c), at(d)
+    best = float(vals[j])
+    for _ in range(refine):
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - g * (b - a)
+            fc = at(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + g * (b - a)
+            fd = at(d)
+        best = min(best, fc, fd)
+    return best
+
+
 def riccati_storage(lqa: LQApproximation, *, inputs=None, t_max: float = 1.0, rtol: float = 1e-7,
                     p_bound: float = 1e4):
     """Largest ``t <= t_max`` with a storage ``P`` (symmetric) such that ``W̃(P) ⪰ tI``, by bisection.
@@ -90,14 +139,24 @@ def riccati_storage(lqa: LQApproximation, *, inputs=None, t_max: float = 1.0, rt
     A, B, W = lqa.A, lqa.B[:, keep], lqa.W[np.ix_(idx, idx)]
     scale = max(1.0, float(np.linalg.norm(W, 2)))
     ok = lambda P: P is not None and float(np.abs(P).max(initial=0.0)) <= p_bound
-    lo = -(scale + 1.0)
-    P_lo = riccati_margin_at(A, B, W, lo)
-    if not ok(P_lo):
+    # bracket: the frequency condition bounds the margin from above, and usually tightly; a
+    # storage a little below it (checked) saves most of the bisection (27 → about 10 DAREs)
+    floor = -(scale + 1.0)
+    P_floor = riccati_margin_at(A, B, W, floor)
+    if not ok(P_floor):  # no stabilizing solution even for W - tI ≻ 0: the test cannot decide
         return None
-    P_hi = riccati_margin_at(A, B, W, t_max)
+    t_up = frequency_bound(A, B, W)
+    hi = min(t_max, t_up + rtol * scale) if np.isfinite(t_up) else t_max
+    P_hi = riccati_margin_at(A, B, W, hi)
     if ok(P_hi):
-        return P_hi, t_max
-    hi = t_max
+        return P_hi, hi
+    lo, P_lo = floor, P_floor
+    for gap in (1e-5, 1e-3):  # a storage just below the bound; else the bound was loose (bisect all)
+        P = riccati_margin_at(A, B, W, hi - gap * scale)
+        if ok(P):
+            lo, P_lo = hi - gap * scale, P
+            break
+        hi = hi - gap * scale
     while hi - lo > rtol * scale:
         mid = 0.5 * (lo + hi)
         P = riccati_margin_at(A, B, W, mid)

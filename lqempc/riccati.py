@@ -186,27 +186,40 @@ def riccati_recursion(lqa: LQApproximation, N: int, scheme) -> RiccatiResult:
     K = np.zeros((nu, nx))
     kff = np.zeros(nu)
     gains = []
+    Q, S, R, q, r = W[:nx, :nx], W[nx:, :nx], W[nx:, nx:], w[:nx], w[nx:]
     for _ in range(N):
         if D.shape[0]:
             U1, U2, V1, T, sv = _split_range(D @ B, RANK_RTOL)
             K0 = -V1 @ ((U1.T @ D @ A) / sv[:, None])
             D_next = _orthonormal_rows(U2.T @ D @ A, RANK_RTOL)
-        else:
-            K0, T, D_next = np.zeros((nu, nx)), np.eye(nu), np.zeros((0, nx))
-        Ex = np.vstack([np.eye(nx), K0])
-        Ev = np.vstack([np.zeros((nx, T.shape[1])), T])
-        Ax, Bv = A + B @ K0, B @ T
-        Hvv = Ev.T @ W @ Ev + Bv.T @ P @ Bv
-        Hvx = Ev.T @ W @ Ex + Bv.T @ P @ Ax
-        Hxx = Ex.T @ W @ Ex + Ax.T @ P @ Ax
-        gv, gx = Ev.T @ w + Bv.T @ p, Ex.T @ w + Ax.T @ p
-        ev = np.linalg.eigvalsh(0.5 * (Hvv + Hvv.T)) if T.shape[1] else np.zeros(0)
+            Ex = np.vstack([np.eye(nx), K0])
+            Ev = np.vstack([np.zeros((nx, T.shape[1])), T])
+            Ax, Bv = A + B @ K0, B @ T
+            Hvv = Ev.T @ W @ Ev + Bv.T @ P @ Bv
+            Hvx = Ev.T @ W @ Ex + Bv.T @ P @ Ax
+            Hxx = Ex.T @ W @ Ex + Ax.T @ P @ Ax
+            gv, gx = Ev.T @ w + Bv.T @ p, Ex.T @ w + Ax.T @ p
+        else:  # no constraint left to propagate: K0 = 0, T = I, the textbook recursion
+            K0, T, D_next = np.zeros((nu, nx)), np.eye(nu), D
+            PA, PB = P @ A, P @ B
+            Hvv, Hvx, Hxx = R + B.T @ PB, S + B.T @ PA, Q + A.T @ PA
+            gv, gx = r + B.T @ p, q + A.T @ p
+        m = T.shape[1]
+        ev = (np.linalg.eigvalsh(0.5 * (Hvv + Hvv.T)) if m > 1 else Hvv.reshape(-1).copy() if m
+              else np.zeros(0))
         pivots.append(ev)
         n_neg += int((ev < -tol).sum())
         n_zero += int((np.abs(ev) <= tol).sum())
         dim += T.shape[1]
         if T.shape[1]:
-            sol = np.linalg.lstsq(Hvv, np.hstack([Hvx, gv[:, None]]), rcond=None)[0]
+            rhs = np.hstack([Hvx, gv[:, None]])
+            # a regular pivot is solved directly; lstsq only for a singular one (the verdict then says so)
+            if m == 1 and abs(ev[0]) > tol:
+                sol = rhs / ev[0]
+            elif np.abs(ev).min() > tol:
+                sol = np.linalg.solve(Hvv, rhs)
+            else:
+                sol = np.linalg.lstsq(Hvv, rhs, rcond=None)[0]
             Kv, kv = -sol[:, :nx], -sol[:, nx]
         else:
             Kv, kv = np.zeros((0, nx)), np.zeros(0)

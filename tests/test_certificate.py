@@ -73,3 +73,23 @@ def test_state_rows_in_the_cone_fall_back_to_the_sdp():
     assert act.size and act[0] < 2  # a state bound
     st = quadratic_storage(la, psd=False, active=act)
     assert st.solver == "CLARABEL" and st.success
+
+
+@pytest.mark.parametrize("kind", ["controllable", "uncontrollable"])
+def test_frequency_bound_is_an_upper_bound_of_the_sdp_margin(kind):
+    """The KYP frequency condition bounds the margin from above; for controllable pairs it is tight."""
+    from lqempc.certificate import frequency_bound
+
+    rng = np.random.default_rng(5 if kind == "controllable" else 6)
+    gaps = []
+    for _ in range(12):
+        nx, nu = int(rng.integers(1, 5)), int(rng.integers(1, 3))
+        lqa = model(rng, nx, nu, rng.uniform(-0.1, 0.8), kind)
+        sdp = quadratic_storage(lqa, psd=False, method="sdp")
+        bound = frequency_bound(lqa.A, lqa.B, lqa.W)
+        scale = max(1.0, np.linalg.norm(lqa.W, 2))
+        if sdp.margin < 1.0:  # above 1 the SDP's margin is capped by its normalisation
+            assert bound >= sdp.margin - 1e-6 * scale
+            gaps.append(bound - sdp.margin)
+    if kind == "controllable":
+        assert gaps and max(gaps) < 1e-4 * max(1.0, max(abs(g) for g in gaps))
