@@ -324,7 +324,7 @@ class OCPSolver:
         nx, nu = prob.nx, prob.nu
         x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
         z = ca.vertcat(x, u)
-        fx, ell = prob.f(x, u), prob.ell(x, u)
+        fx, ell, _ = self._stage(None)(x, u)
         parts = ca.Function("stage_parts", [x, u], [fx, ca.densify(ca.jacobian(fx, z)), ca.gradient(ell, z)])
         X, U = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
         fv, Jf, gl = parts(X, U)
