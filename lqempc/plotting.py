@@ -1,4 +1,10 @@
-"""Figures (matplotlib, Agg backend when no display is set)."""
+"""Figures (matplotlib, Agg backend when no display is set).
+
+:func:`plot_min_time` and :func:`plot_deviation_fit` are the paper's Figure 1
+(left and right); :func:`plot_adjoints` shows the adjoint invariance,
+:func:`plot_lq_errors` and :func:`plot_lq_trajectories` the LQ-vs-nonlinear
+comparison.  Each returns its ``matplotlib`` figure.
+"""
 
 from __future__ import annotations
 
