@@ -292,11 +292,11 @@ def check_lq_convex(lqa, N: int) -> Check:
     the horizon-``N`` one: one recursion per scheme decides every ``n <= N``.
     """
     from .convexity import lq_ocp_convexity
-    from .riccati import riccati_recursion
+    from .riccati import recursion_for
 
     per = {}
     for s in Scheme:
-        rr = riccati_recursion(lqa, N, s)
+        rr = recursion_for(lqa, N, s)
         good = [bool(np.all(e > rr.tolerance)) for e in rr.pivot_eigenvalues]  # stage 0 first
         suffix_ok = np.flip(np.cumprod(np.flip(good))).astype(bool)  # stages k..N-1 all positive
         at_N = lq_ocp_convexity(lqa, N, s)

@@ -9,7 +9,7 @@ import numpy as np
 
 from .dissipativity import storage_for
 from .lq import LQApproximation, linearize
-from .riccati import riccati_recursion
+from .riccati import recursion_for
 from .systems import unobservable_subspace
 from .ocp import ocp_solver
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon
@@ -254,7 +254,7 @@ def reachable_directions(lqa: LQApproximation, N: int, D: np.ndarray) -> tuple:
     excluded : dict
         ``{"count", "of", "reason", "subspace_dim"}``.
     """
-    rr = riccati_recursion(lqa, N, Scheme.TERMINAL_EQUALITY)
+    rr = recursion_for(lqa, N, Scheme.TERMINAL_EQUALITY)
     Z = rr.reachable_basis()
     if Z.shape[1] == lqa.nx:
         return D, {"count": 0, "of": len(D), "reason": "x̄ is reachable from every direction",

@@ -19,7 +19,7 @@ import scipy.sparse as sp
 
 from .lq import LQApproximation
 from .problem import Scheme, as_scheme, check_horizon
-from .riccati import riccati_recursion
+from .riccati import recursion_for
 
 __all__ = ["Convexity", "lq_ocp_convexity", "equality_qp_data", "dense_reduced_hessian", "DENSE_LIMIT"]
 
@@ -125,7 +125,7 @@ def lq_ocp_convexity(lqa: LQApproximation, N: int, scheme, *, eigenvalue: bool =
     """
     N = check_horizon(N)
     s = as_scheme(scheme)
-    rr = riccati_recursion(lqa, N, s)
+    rr = recursion_for(lqa, N, s)
     n_var = (N + 1) * lqa.nx + N * lqa.nu
     ev = None
     if eigenvalue and n_var <= DENSE_LIMIT:

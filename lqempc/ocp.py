@@ -360,11 +360,12 @@ class OCPSolver:
         stage = self._stage_hessian(P, dense)
         x, u, sig, mu = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("sigma"), ca.SX.sym("mu", nh)
         zT = ca.vertcat(x, u) if L.aux else x
-        term = sig * 0.5 * ca.bilin(P, x, x) if P is not None and self.scheme is not Scheme.TERMINAL_EQUALITY else 0
+        term = ca.SX(0)
+        if P is not None and self.scheme is not Scheme.TERMINAL_EQUALITY:
+            term += sig * 0.5 * ca.bilin(P, x, x)
         if L.aux:
             term += ca.dot(mu, prob.h(x, u))
-        terminal = ca.Function("terminal_hess", [x, u, sig, mu],
-                               [ca.densify(ca.hessian(term + 0 * ca.sum1(zT), zT)[0])])
+        terminal = ca.Function("terminal_hess", [x, u, sig, mu], [ca.densify(ca.hessian(term, zT)[0])])
         w, p = ca.MX.sym("w", L.nw), ca.MX.sym("p", nx)
         s, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", L.ng)
         X = ca.reshape(w[:L.nX], nx, N + 1)

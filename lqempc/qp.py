@@ -302,7 +302,7 @@ def riccati_solution(lqa: LQApproximation, x0, N: int, scheme, *, tol: float = 1
     ``success=False`` with status ``"inequality active"`` (solve with OSQP or
     Clarabel instead).  Not convex: ``SolverError``, as for the QP solvers.
     """
-    from .riccati import riccati_recursion
+    from .riccati import recursion_for
 
     s = as_scheme(scheme)
     N = check_horizon(N)
@@ -311,10 +311,8 @@ def riccati_solution(lqa: LQApproximation, x0, N: int, scheme, *, tol: float = 1
     x0 = np.asarray(x0, float).reshape(-1)
     if x0.shape != (lqa.nx,) or not np.all(np.isfinite(x0)):
         raise ModelError(f"x0 must be a finite vector of length {lqa.nx}, got {x0!r}")
-    from .cache import cached
-
     t0 = time.perf_counter()
-    rr = cached(lqa, (N, s.value), lambda: riccati_recursion(lqa, N, s), "RiccatiRecursion")
+    rr = recursion_for(lqa, N, s)
     if not rr.strictly_convex:
         from .convexity import lq_ocp_convexity
 
@@ -467,10 +465,10 @@ def lq_feedback(lqa: LQApproximation, N: int, scheme) -> dict:
     exactly; it is the LQ-OCP's minimiser only when the reduced Hessian is
     positive definite, which the same recursion decides.
     """
-    from .riccati import riccati_recursion
+    from .riccati import recursion_for
 
     N = check_horizon(N)
-    rr = riccati_recursion(lqa, N, scheme)
+    rr = recursion_for(lqa, N, scheme)
     K, kff = rr.K, rr.k
     Acl = lqa.A + lqa.B @ K
     rho = float(np.max(np.abs(np.linalg.eigvals(Acl))))

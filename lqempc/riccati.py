@@ -27,7 +27,7 @@ import numpy as np
 from .lq import LQApproximation
 from .problem import Scheme, as_scheme, check_horizon
 
-__all__ = ["RiccatiResult", "riccati_recursion", "PIVOT_RTOL"]
+__all__ = ["RiccatiResult", "riccati_recursion", "recursion_for", "PIVOT_RTOL"]
 
 #: a pivot eigenvalue counts as zero when |e| <= PIVOT_RTOL·max(1, ‖W‖₂)
 PIVOT_RTOL = 1e-9
@@ -125,6 +125,14 @@ def _orthonormal_rows(M: np.ndarray, rtol: float) -> np.ndarray:
     _, sv, Vt = np.linalg.svd(M, full_matrices=False)
     rank = int((sv > rtol * max(1.0, sv.max())).sum())
     return Vt[:rank]
+
+
+def recursion_for(lqa: LQApproximation, N: int, scheme) -> RiccatiResult:
+    """:func:`riccati_recursion`, computed once per ``(lqa, N, scheme)`` (:mod:`lqempc.cache`)."""
+    from .cache import cached
+
+    N, s = check_horizon(N), as_scheme(scheme)
+    return cached(lqa, (N, s.value), lambda: riccati_recursion(lqa, N, s), "RiccatiRecursion")
 
 
 def riccati_recursion(lqa: LQApproximation, N: int, scheme) -> RiccatiResult:
