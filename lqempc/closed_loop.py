@@ -31,7 +31,7 @@ class ClosedLoop:
     statuses : tuple of str
         Solver status of each OCP (including a failed last one).
     solvers : tuple of str
-        Which solver produced each step (``sqpmethod/qrqp`` or ``ipopt``).
+        Which solver produced each step (``newton-riccati``, ``sqpmethod/qrqp`` or ``ipopt``).
     failed_step : int or None
         Index of the OCP that failed.
     stopped_early : bool

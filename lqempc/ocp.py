@@ -11,6 +11,7 @@ import numpy as np
 
 from .exceptions import ModelError, SolverError
 from .multipliers import merge_two_sided, rotate_adjoints, split_two_sided, unrotate_adjoints
+from .newton import RiccatiNewton
 from .problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
 from .steady_state import SteadyState, default_steady_state
 
@@ -165,15 +166,18 @@ class OCPSolver:
     steady_state : SteadyState, optional
         Supplies ``x̄`` (scheme i) and ``λ̄`` (scheme iii); solved if omitted.
     method : {"sqp", "ipopt"}
-        ``"sqp"`` (default): CasADi's ``sqpmethod`` with the ``qrqp`` QP solver
-        on the *rotated* OCP (Notes), falling back to Ipopt when it fails;
-        ``"ipopt"``: Ipopt only.
+        ``"sqp"`` (default): for schemes (ii) and (iii) first the
+        Newton–Riccati path (Notes), then CasADi's ``sqpmethod`` with the
+        ``qrqp`` QP solver on the *rotated* OCP (Notes), then Ipopt, each
+        taking over when the one before fails; ``"ipopt"``: Ipopt only.
     ipopt_options : dict, optional
         Extra Ipopt options (merged over lqempc's defaults).
     sqp_options : dict, optional
         Extra ``sqpmethod`` options.
     storage : QuadraticStorage, optional
         Storage for the rotation (computed by an SDP when omitted).
+    newton : bool
+        Use the Newton–Riccati path with ``method="sqp"`` (default True).
 
     Notes
     -----
@@ -205,6 +209,16 @@ class OCPSolver:
     and :math:`\nu` are unchanged.  When no storage convexifies the LQ
     problem, ``"sqp"`` uses Ipopt.
 
+    **Newton–Riccati path (method "sqp", schemes ii and iii).**  Near the
+    turnpike no inequality is active, and :class:`lqempc.newton.RiccatiNewton`
+    takes full Newton steps on the KKT conditions of the *unrotated* OCP
+    without its inequalities, each one time-varying Riccati recursion in
+    :math:`O(N n_x^3)`.  Only the reduced Hessian has to be positive definite,
+    which the recursion checks.  A converged point that satisfies every
+    inequality is returned (``solver="newton-riccati"``, :math:`\mu = 0`);
+    otherwise the rotated SQP, built on first need, solves the OCP from the
+    same guess.
+
     Examples
     --------
     Build once, solve from many initial states:
@@ -228,7 +242,7 @@ class OCPSolver:
 
     def __init__(self, prob: EconomicOCP, N: int, scheme, steady_state: Optional[SteadyState] = None,
                  *, method: str = "sqp", ipopt_options: Optional[dict] = None,
-                 sqp_options: Optional[dict] = None, storage=None):
+                 sqp_options: Optional[dict] = None, storage=None, newton: bool = True):
         if not isinstance(prob, EconomicOCP):
             raise ModelError(f"prob must be an EconomicOCP, got {type(prob).__name__}")
         if method not in METHODS:
@@ -262,6 +276,10 @@ class OCPSolver:
         self.method = method
         self.note = ""
         self._sqp_failures = 0  # consecutive; after MAX_SQP_FAILURES the solver uses Ipopt only
+        self._sqp_options = sqp_options or {}
+        self._newton = None
+        if method == "sqp" and newton and self.scheme is not Scheme.TERMINAL_EQUALITY:
+            self._newton = RiccatiNewton(prob, N, self.scheme, ss, tol=1e-9)
         if method == "sqp":
             from .dissipativity import storage_for
             from .lq import linearize
@@ -269,23 +287,30 @@ class OCPSolver:
             st = storage if storage is not None else storage_for(linearize(prob, ss), psd=True)
             if st.convexifies:
                 self.P = st.P
-                nlp = self._nlp(self.P)
-                # qrqp's iteration cap: a QP that needs more is a failing SQP, which Ipopt then
-                # takes over (uncapped, a singular KKT matrix kept qrqp busy for seconds)
-                opts = {"qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False,
-                                                           "error_on_fail": False, "max_iter": 200},
-                        "print_time": False, "print_header": False, "print_iteration": False,
-                        "print_status": False, "max_iter": 50, "tol_pr": 1e-9, "tol_du": 1e-9,
-                        "min_step_size": 1e-16, "error_on_fail": False,
-                        "hess_lag": self._hess_lag(self.P), "jac_fg": self._jac_fg(nlp, self.P)}
-                opts.update(sqp_options or {})
-                self._sqp = ca.nlpsol(f"ocp_sqp_{self.scheme.value}_{N}", "sqpmethod", nlp, opts)
+                if self._newton is None:
+                    self._build_sqp()
             else:
                 self.method = "ipopt"
                 self.note = (f"no convexifying storage (SDP {st.status}, margin {st.margin:.3g}): "
                              "using Ipopt")
-        if self.method == "ipopt":
+        if self.method == "ipopt" and self._newton is None:
             self._build_ipopt()
+
+    def _build_sqp(self) -> None:
+        """The rotated SQP; built on first need when the Newton–Riccati path is there."""
+        if self._sqp is not None or self.P is None:
+            return
+        nlp = self._nlp(self.P)
+        # qrqp's iteration cap: a QP that needs more is a failing SQP, which Ipopt then
+        # takes over (uncapped, a singular KKT matrix kept qrqp busy for seconds)
+        opts = {"qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False,
+                                                   "error_on_fail": False, "max_iter": 200},
+                "print_time": False, "print_header": False, "print_iteration": False,
+                "print_status": False, "max_iter": 50, "tol_pr": 1e-9, "tol_du": 1e-9,
+                "min_step_size": 1e-16, "error_on_fail": False,
+                "hess_lag": self._hess_lag(self.P), "jac_fg": self._jac_fg(nlp, self.P)}
+        opts.update(self._sqp_options)
+        self._sqp = ca.nlpsol(f"ocp_sqp_{self.scheme.value}_{self.N}", "sqpmethod", nlp, opts)
 
     def _stage(self, P: Optional[np.ndarray]) -> ca.Function:
         """``(x, u) -> (f, ℓ + rotation, h)`` of one stage in SX, expanded once for every N."""
@@ -483,6 +508,12 @@ class OCPSolver:
                 raise ModelError(f"warm_start must have {L.nw} entries, got {w0.size}")
         args = dict(p=x0, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg)
         note = self.note
+        dt = 0.0
+        if self._newton is not None:
+            sol, dt = self._solve_newton(x0, w0, warm_start.lam if lam_g0 is not None else None)
+            if sol is not None:
+                return sol
+            self._build_sqp()
         if self._sqp is not None and self._sqp_failures < MAX_SQP_FAILURES:
             sargs = dict(args, x0=w0)
             if lam_g0 is not None:
@@ -494,7 +525,7 @@ class OCPSolver:
                 sargs.update(lam_g0=lg, lam_x0=lam_w0)
             t0 = time.perf_counter()
             res = self._sqp(**sargs)
-            dt = time.perf_counter() - t0
+            dt += time.perf_counter() - t0
             st = self._sqp.stats()
             if st.get("success", False) and np.all(np.isfinite(np.asarray(res["x"]))):
                 self._sqp_failures = 0
@@ -509,10 +540,32 @@ class OCPSolver:
         if self._sqp is not None:
             note = f"sqpmethod failed {MAX_SQP_FAILURES} times in a row; using Ipopt"
             self._build_ipopt()
+        elif self._ipopt is None:
+            self._build_ipopt()
         t0 = time.perf_counter()
         res = self._ipopt(**dict(args, x0=w0))
-        dt = time.perf_counter() - t0
+        dt += time.perf_counter() - t0
         return self._solution(res, self._ipopt.stats(), dt, raise_on_failure, "ipopt", None, note)
+
+    def _solve_newton(self, x0: np.ndarray, w0: np.ndarray,
+                      lam: Optional[np.ndarray]) -> tuple[Optional[OCPSolution], float]:
+        """The Newton–Riccati path; ``(None, time spent)`` when it does not apply."""
+        X, U, uN = self.layout.unpack(w0)
+        if uN is None and self.layout.aux:
+            uN = self.steady_state.u
+        t0 = time.perf_counter()
+        r = self._newton.solve(x0, X, U, lam, uN)
+        dt = time.perf_counter() - t0
+        if not r.success:
+            return None, dt
+        prob, N = self.prob, self.N
+        msg = f"newton-riccati: converged after {r.iterations} iterations, no inequality active"
+        mu = np.zeros((N + 1, 2 * prob.nx + 2 * prob.nu + prob.nh))
+        return OCPSolution(
+            x=r.X.copy(), u=r.U.copy(), lam=r.lam.copy(), mu=mu, cost=r.cost, success=True, status=r.status,
+            message=msg, solver="newton-riccati", solve_time=dt, scheme=self.scheme,
+            u_terminal=None if uN is None else np.array(uN, float), iterations=r.iterations,
+        ), dt
 
     def _solution(self, res, st, dt, raise_on_failure, solver: str, P, note: str) -> OCPSolution:
         L = self.layout

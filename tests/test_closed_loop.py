@@ -58,7 +58,7 @@ def test_sqp_and_ipopt_closed_loops_agree(cstr, cstr_ss):
                                 fixed_point_tol=None)
     assert a.steps == b.steps == 30
     np.testing.assert_allclose(a.u, b.u, atol=1e-6)
-    assert set(a.solvers) == {"sqpmethod/qrqp"}
+    assert "ipopt" not in a.solvers and set(b.solvers) == {"ipopt"}
 
 
 @pytest.mark.parametrize("steps, match", [(-1, "steps must be a non-negative integer"),

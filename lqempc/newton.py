@@ -1,0 +1,223 @@
+r"""Newton–Riccati: the interior fast path of the nonlinear OCP.
+
+Near the turnpike no inequality of the economic OCP is active, and the OCP is
+locally an equality-constrained NLP in the stage-wise variables
+:math:`(x_k, u_k)`.  Its Newton step is an LQ problem whose KKT system a
+time-varying Riccati recursion solves in :math:`O(N n_x^3)`, and the same
+recursion decides whether the reduced Hessian is positive definite.
+
+Written here by hand, not taken from a QP solver, because none of those
+CasADi offers fitted this case when measured (nx = 64, N = 20 on
+``models.cstr_chain``, one warm-started SQP iteration of the unrotated OCP,
+against 35–80 ms for a whole plain warm-started Ipopt solve): ``qrqp`` spent
+64 ms on the sparse QR of one KKT matrix, OSQP 124 ms, qpOASES 3.3 s, and
+``ipqp`` and ProxQP failed on the unrotated Hessian, which is indefinite
+although its reduced Hessian is not.  HPIPM was not tried: it needs the
+stage-wise variable order ``[x_0, u_0, x_1, …]``, which the NLP's layout does
+not have.  One Newton step here is one Riccati recursion, about 2 ms at that
+size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import casadi as ca
+import numpy as np
+
+from .problem import EconomicOCP, Scheme
+from .steady_state import SteadyState
+
+__all__ = ["NewtonResult", "RiccatiNewton"]
+
+
+@dataclass(frozen=True)
+class NewtonResult:
+    """Outcome of :meth:`RiccatiNewton.solve`, stage by stage.
+
+    Attributes
+    ----------
+    success : bool
+        A KKT point with no inequality active was found and its reduced
+        Hessian is positive definite (a strict local minimiser).
+    status : str
+        ``"Solve_Succeeded"``, or why the fast path gave up.
+    X, U : ndarray
+        States ``(N+1, nx)`` and inputs ``(N, nu)``.
+    lam : ndarray, shape (N+1, nx)
+        Adjoints in lqempc's convention (``λ_0`` of ``x̂ - x_0``).
+    cost : float
+    iterations : int
+    """
+
+    success: bool
+    status: str
+    X: np.ndarray
+    U: np.ndarray
+    lam: np.ndarray
+    cost: float
+    iterations: int
+
+
+class RiccatiNewton:
+    r"""Full-step Newton on the OCP's KKT conditions with every inequality left out.
+
+    Parameters
+    ----------
+    prob : EconomicOCP
+    N : int
+    scheme : Scheme
+        Schemes (ii) and (iii) only; the terminal equality of (i) is not
+        handled here.
+    steady_state : SteadyState
+        Its ``λ̄`` is the terminal gradient of scheme (iii).
+    tol : float
+        Infinity-norm tolerance on the dynamics gaps and on the Lagrangian's
+        gradient (``sqpmethod``'s ``tol_pr``/``tol_du`` of lqempc).
+    max_iter : int
+
+    Notes
+    -----
+    At an iterate :math:`(x, u, \lambda)` the step solves the LQ problem
+
+    .. math:: \min \sum_{k<N} \tfrac12 \delta z_k^\top H_k \delta z_k
+              + \nabla\ell_k^\top \delta z_k + V_f'^\top \delta x_N
+              \quad\text{s.t.}\quad \delta x_0 = \hat x - x_0,\;
+              \delta x_{k+1} = A_k\delta x_k + B_k\delta u_k + f_k - x_{k+1},
+
+    :math:`H_k = \nabla^2_{zz}(\ell + \lambda_{k+1}^\top f)`, by the backward
+    recursion :math:`Q^{uu}_k = H^{uu}_k + B_k^\top P_{k+1} B_k`,
+    :math:`P_k = Q^{xx}_k - Q^{ux\top}_k (Q^{uu}_k)^{-1} Q^{ux}_k`; its
+    adjoints :math:`\lambda_k = P_k\delta x_k + p_k` are the new multipliers.
+    The reduced Hessian of every step is positive definite if and only if
+    every :math:`Q^{uu}_k` is (a Cholesky factorisation decides).  At
+    convergence the point is a KKT point of the full OCP, with zero
+    inequality multipliers, only if it satisfies every bound and path
+    constraint; it is then a strict local minimiser, since the reduced
+    Hessian of the smaller feasible set is positive definite too.  Anything
+    else (no convergence, an indefinite :math:`Q^{uu}_k`, a violated
+    inequality) is reported as a failure, and :class:`~lqempc.OCPSolver`
+    takes the SQP.
+    """
+
+    def __init__(self, prob: EconomicOCP, N: int, scheme: Scheme, steady_state: SteadyState,
+                 *, tol: float = 1e-9, max_iter: int = 10):
+        self.prob, self.N, self.scheme, self.ss = prob, N, scheme, steady_state
+        self.tol, self.max_iter = tol, max_iter
+        nx, nu = prob.nx, prob.nu
+        x, u, lam = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("lam", nx)
+        z = ca.vertcat(x, u)
+        fx, ell, hx = prob.f(x, u), prob.ell(x, u), prob.h(x, u)
+        H = ca.hessian(ell + ca.dot(lam, fx), z)[0]
+        stage = ca.Function("newton_stage", [x, u, lam],
+                            [fx, ca.densify(ca.jacobian(fx, z)), ca.densify(ca.gradient(ell, z)), ca.densify(H),
+                             ell, hx])
+        self._stage = stage.map(N)
+        nz, nh = nx + nu, prob.nh
+        self._out = [np.zeros((N, nx)), np.zeros((N, nz, nx)), np.zeros((N, nz)), np.zeros((N, nz, nz)),
+                     np.zeros(N), np.zeros((N, nh))]
+        self._buffer, self._trigger = self._stage.buffer()
+        for j, a in enumerate(self._out):
+            self._buffer.set_res(j, memoryview(a))
+        self._h = ca.Function("newton_h", [x, u], [hx])
+        self._qN = steady_state.lam.copy() if scheme is Scheme.LINEAR_PENALTY else np.zeros(nx)
+
+    def _evaluate(self, X: np.ndarray, U: np.ndarray, lam: np.ndarray):
+        """Every stage's ``f, [A B], ∇ℓ, H, ℓ, h`` by one call of the mapped function.
+
+        CasADi's buffer interface writes into preallocated arrays: at nx = 64,
+        N = 100 the call itself takes 5 ms, and converting its DM outputs to
+        numpy took 60 ms more.  A column-major ``nx × (nz·N)`` output is a
+        C-ordered ``(N, nz, nx)`` array, so stage ``k``'s block is ``[k].T``.
+        """
+        buf, out = self._buffer, self._out
+        ins = [np.ascontiguousarray(a) for a in (X[:self.N], U, lam[1:])]
+        for i, a in enumerate(ins):
+            buf.set_arg(i, memoryview(a))
+        self._trigger()
+        F, J, G, H, ell, h = out
+        return F, J.transpose(0, 2, 1), G, H, float(ell.sum()), h
+
+    def _residuals(self, x0, X, lam, F, J, G) -> tuple[float, float]:
+        nx = self.prob.nx
+        pr = max(np.abs(x0 - X[0]).max(), np.abs(F - X[1:]).max())
+        At_lam = np.einsum("kij,ki->kj", J, lam[1:])  # [A_k B_k]ᵀ λ_{k+1}
+        du = G + At_lam
+        du[:, :nx] -= lam[:-1]
+        return float(pr), float(max(np.abs(du).max(), np.abs(self._qN - lam[-1]).max()))
+
+    def _step(self, x0, X, F, J, G, H):
+        """One Riccati solve of the Newton LQ problem; ``None`` when a ``Q^uu_k`` is not positive definite."""
+        nx, N = self.prob.nx, self.N
+        P, p = np.zeros((nx, nx)), self._qN.copy()
+        Ks, Ps, ps = [None] * N, [None] * (N + 1), [None] * (N + 1)
+        Ps[N], ps[N] = P, p
+        c = F - X[1:]
+        nz, scalar = J.shape[2], self.prob.nu == 1
+        Jc = np.concatenate([J, c[:, :, None]], axis=2)  # [A_k B_k c_k]
+        for k in range(N - 1, -1, -1):
+            M = Jc[k].T @ (P @ Jc[k])  # [A B c]ᵀ P [A B c]: Q's blocks and Jᵀ P c in one product
+            Q = H[k] + M[:nz, :nz]
+            q = G[k] + M[:nz, nz] + J[k].T @ p
+            Quu, rhs = Q[nx:, nx:], np.column_stack([Q[nx:, :nx], q[nx:]])
+            if scalar:  # one input: the test and the solve are a division
+                if not Quu[0, 0] > 0.0:
+                    return None
+                Kk = rhs / -Quu[0, 0]
+            else:
+                try:
+                    np.linalg.cholesky(Quu)  # the reduced Hessian's test; raises unless positive definite
+                except np.linalg.LinAlgError:
+                    return None
+                Kk = -np.linalg.solve(Quu, rhs)  # [K_k, k_k]
+            P = Q[:nx, :nx] + Q[nx:, :nx].T @ Kk[:, :nx]
+            p = q[:nx] + Q[nx:, :nx].T @ Kk[:, nx]
+            Ks[k], Ps[k], ps[k] = Kk, P, p
+        dX, dU = np.zeros_like(X), np.zeros((N, self.prob.nu))
+        dX[0] = x0 - X[0]
+        for k in range(N):
+            dU[k] = Ks[k][:, :nx] @ dX[k] + Ks[k][:, nx]
+            dX[k + 1] = J[k] @ np.concatenate([dX[k], dU[k]]) + c[k]
+        lam = np.einsum("kij,kj->ki", np.array(Ps), dX) + np.array(ps)
+        if not np.all(np.isfinite(lam)):
+            return None
+        return dX, dU, lam
+
+    def _feasible(self, X, U, uN, h) -> bool:
+        prob, N = self.prob, self.N
+        if np.any(X[1:] < prob.x_lb) or np.any(X[1:] > prob.x_ub):
+            return False
+        if np.any(U < prob.u_lb) or np.any(U > prob.u_ub):
+            return False
+        if prob.nh:
+            hN = np.asarray(self._h(X[N], uN)).ravel()
+            return bool(np.all(h <= 0) and np.all(hN <= 0))
+        return True
+
+    def solve(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, lam: Optional[np.ndarray],
+              uN: Optional[np.ndarray] = None) -> NewtonResult:
+        """Newton iterations from ``(X, U, lam)`` (``lam = None``: ``λ̄`` at every stage)."""
+        X, U = np.array(X, float), np.array(U, float)
+        lam = np.tile(self.ss.lam, (self.N + 1, 1)) if lam is None else np.array(lam, float)
+        status = f"no convergence in {self.max_iter} Newton steps"
+        for it in range(self.max_iter + 1):
+            F, J, G, H, cost, h = self._evaluate(X, U, lam)
+            if not (np.all(np.isfinite(F)) and np.all(np.isfinite(H)) and np.all(np.isfinite(lam))):
+                status = "not finite"
+                break
+            pr, du = self._residuals(x0, X, lam, F, J, G)
+            if pr <= self.tol and du <= self.tol:
+                if not self._feasible(X, U, uN, h):
+                    status = "inequality active"
+                    break
+                cost += float(self._qN @ X[-1])
+                return NewtonResult(True, "Solve_Succeeded", X, U, lam, cost, it)
+            if it == self.max_iter:
+                break
+            step = self._step(x0, X, F, J, G, H)
+            if step is None:
+                status = "reduced Hessian not positive definite"
+                break
+            X, U, lam = X + step[0], U + step[1], step[2]
+        return NewtonResult(False, status, X, U, lam, float("nan"), it)

@@ -1,0 +1,122 @@
+"""The Newton–Riccati fast path of OCPSolver: its step, its verdicts and its solutions."""
+
+import pathlib
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import lqempc as lq
+from lqempc.newton import RiccatiNewton
+from lqempc.cli import load_factory
+from lqempc.problem import Scheme
+from lqempc.structure import euler_lagrange_residuals, max_residual
+
+tank3 = load_factory(str(pathlib.Path(__file__).parent / "data" / "hostile_models.py") + ":tank3")
+
+
+def _h_model():
+    """Two states, two inputs, a nonlinear path constraint h (so the auxiliary u_N exists)."""
+    return lq.EconomicOCP(lambda x, u: ca.vertcat(0.8 * x[0] + 0.1 * x[1] * u[0], 0.9 * x[1] + 0.3 * u[1] ** 2 + 0.1 * u[1]),
+                          lambda x, u: (x[0] - 1) ** 2 + x[1] ** 2 + u[0] ** 2 + 0.5 * u[1] ** 2 - u[0] * x[0] - x[1],
+                          2, 2, x_bounds=([-5, -5], [5, 5]), u_bounds=([-5, -5], [5, 5]),
+                          constraints=lambda x, u: ca.vertcat(x[0] ** 2 + u[1] - 4, x[1] * u[0] - 3))
+
+
+def _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam):
+    """The same Newton step from the full KKT matrix of the equality-constrained NLP, written out
+    here in SX and solved densely (no Riccati, no lqempc graph)."""
+    nx, nu = prob.nx, prob.nu
+    Xs = [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)]
+    Us = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
+    w = ca.vertcat(*Xs, *Us)
+    J = sum(prob.ell(Xs[k], Us[k]) for k in range(N))
+    if scheme is Scheme.LINEAR_PENALTY:
+        J += ca.dot(ss.lam, Xs[N])
+    g = ca.vertcat(x0 - Xs[0], *[prob.f(Xs[k], Us[k]) - Xs[k + 1] for k in range(N)])
+    lg = ca.SX.sym("lg", g.shape[0])
+    Lag = J + ca.dot(lg, g)
+    F = ca.Function("kkt", [w, lg], [ca.hessian(Lag, w)[0], ca.gradient(J, w), g, ca.jacobian(g, w)])
+    wv = np.concatenate([X.ravel(), U.ravel()])
+    H, gJ, gv, Jg = (np.asarray(v.full()) for v in F(wv, lam.ravel()))
+    n, m = wv.size, gv.size
+    K = np.block([[H, Jg.T], [Jg, np.zeros((m, m))]])
+    sol = np.linalg.solve(K, -np.concatenate([gJ.ravel(), gv.ravel()]))
+    dw, lam_new = sol[:n], sol[n:]
+    return dw[:(N + 1) * nx].reshape(N + 1, nx), dw[(N + 1) * nx:].reshape(N, nu), lam_new.reshape(N + 1, nx)
+
+
+@pytest.mark.parametrize("model", ["cstr", "chain", "h", "tank3"])
+@pytest.mark.parametrize("scheme", [Scheme.FREE, Scheme.LINEAR_PENALTY])
+def test_riccati_step_equals_dense_kkt_solve(model, scheme):
+    prob = {"cstr": lq.models.cstr, "chain": lambda: lq.models.cstr_chain(2), "h": _h_model, "tank3": tank3}[model]()
+    ss = lq.solve_steady_state(prob)
+    N = 6
+    rng = np.random.default_rng(7)
+    X = ss.x + 0.05 * rng.standard_normal((N + 1, prob.nx)) * np.maximum(np.abs(ss.x), 0.1)
+    U = ss.u + 0.05 * rng.standard_normal((N, prob.nu)) * np.maximum(np.abs(ss.u), 0.1)
+    lam = ss.lam + 0.1 * rng.standard_normal((N + 1, prob.nx)) * np.maximum(np.abs(ss.lam), 1.0)
+    x0 = X[0] + 0.02
+    nw = RiccatiNewton(prob, N, scheme, ss)
+    F, Jz, G, H, _, _ = nw._evaluate(X, U, lam)
+    step = nw._step(x0, X, F.copy(), Jz.copy(), G.copy(), H.copy())
+    assert step is not None
+    ref = _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam)
+    for mine, theirs in zip(step, ref):
+        np.testing.assert_allclose(mine, theirs, rtol=1e-8, atol=1e-9 * max(1.0, np.abs(theirs).max()))
+
+
+@pytest.mark.parametrize("model, x0s", [
+    ("cstr", [[0.3, 0.6], [0.6, 0.3], [0.45, 0.55]]),
+    ("chain", None),
+    ("h", [[0.5, 0.2], [1.2, -0.3]]),
+    ("tank3", [[0.5, 0.8, 1.0], [1.5, 1.0, 2.0]]),
+])
+@pytest.mark.parametrize("scheme", ["ii", "iii"])
+def test_newton_solutions_equal_ipopt(model, x0s, scheme):
+    prob = {"cstr": lq.models.cstr, "chain": lambda: lq.models.cstr_chain(3), "h": _h_model, "tank3": tank3}[model]()
+    ss = lq.solve_steady_state(prob)
+    x0s = x0s or [0.9 * ss.x + 0.05, 1.1 * ss.x - 0.05]
+    fast = lq.OCPSolver(prob, 12, scheme, ss)
+    ref = lq.OCPSolver(prob, 12, scheme, ss, method="ipopt")
+    for x0 in x0s:
+        a, b = fast.solve(x0), ref.solve(x0)
+        assert a.solver == "newton-riccati" and a.success, a.message
+        assert b.success and np.all(b.mu < 1e-6)  # nothing active: the fast path applies
+        np.testing.assert_allclose(a.x, b.x, atol=1e-7)
+        np.testing.assert_allclose(a.u, b.u, atol=1e-7)
+        np.testing.assert_allclose(a.lam, b.lam, atol=1e-6 * max(1.0, np.abs(b.lam).max()))
+        assert a.cost == pytest.approx(b.cost, rel=1e-9, abs=1e-9)
+        res = euler_lagrange_residuals(prob, a, scheme, x0, x_bar=ss.x, lam_bar=ss.lam, u_terminal=a.u_terminal)
+        assert max_residual(res) < 1e-7 * max(1.0, np.abs(a.lam).max())
+
+
+def test_active_bound_is_left_to_the_sqp():
+    """With the optimum on the input bound the fast path declines, and the answer is still Ipopt's."""
+    prob = lq.models.bound_active()
+    ss = lq.solve_steady_state(prob)
+    nw = RiccatiNewton(prob, 8, Scheme.LINEAR_PENALTY, ss)
+    r = nw.solve(np.array([0.5]), np.full((9, 1), 0.5), np.full((8, 1), 0.5), None)
+    assert not r.success and r.status == "inequality active"
+    a = lq.OCPSolver(prob, 8, "iii", ss).solve([0.5])
+    b = lq.OCPSolver(prob, 8, "iii", ss, method="ipopt").solve([0.5])
+    assert a.success and a.solver != "newton-riccati"
+    np.testing.assert_allclose(a.u, b.u, atol=1e-7)
+    np.testing.assert_allclose(a.mu, b.mu, atol=1e-6)
+
+
+def test_indefinite_reduced_hessian_is_refused():
+    """indefinite_storage: the LQ-OCP of scheme (ii) is not convex, so no Newton step is taken."""
+    prob = lq.models.indefinite_storage()
+    ss = lq.solve_steady_state(prob)
+    nw = RiccatiNewton(prob, 4, Scheme.FREE, ss)
+    r = nw.solve(ss.x + 0.1, np.tile(ss.x, (5, 1)), np.tile(ss.u, (4, 1)), None)
+    assert not r.success and r.status == "reduced Hessian not positive definite"
+
+
+def test_no_convergence_is_a_failure_not_a_result():
+    prob = lq.models.cstr()
+    ss = lq.solve_steady_state(prob)
+    nw = RiccatiNewton(prob, 10, Scheme.LINEAR_PENALTY, ss, max_iter=0)
+    r = nw.solve(np.array([0.3, 0.6]), np.tile(ss.x, (11, 1)), np.tile(ss.u, (10, 1)), None)
+    assert not r.success and "no convergence" in r.status and np.isnan(r.cost)
