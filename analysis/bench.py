@@ -225,7 +225,7 @@ def bench_scale(repeats: int) -> None:
     print("\nStorage certificate (margin of local strict dissipativity), reactor chain, one input")
     print(f"{'nx':>4} {'Riccati [s]':>12} {'SDP [s]':>9} {'margin (Riccati)':>17} {'margin (SDP)':>13}")
     ns, tr = [], []
-    for n_t in (1, 4, 16, 32, 128):
+    for n_t in (1, 4, 16, 32):
         prob = lq.models.cstr_chain(n_t)
         ss = lq.solve_steady_state(prob, n_starts=2)
         lqa = lq.linearize(prob, ss)
@@ -237,19 +237,35 @@ def bench_scale(repeats: int) -> None:
             sdp = f"{'skipped':>9} {'':>17} {'':>13}"
         ns.append(2 * n_t); tr.append(t_r)
         print(f"{2 * n_t:>4} {t_r:>12.3f} " + sdp.replace(f"{'':>17}", f"{r.margin:>17.4g}"))
+    print("  (beyond 64 states the chain's steady state is degenerate: x_A of the last tanks is below 1e-20,")
+    print("   on its bound, and Ipopt's λ̄ grows to 1e6 (128) and 1e13 (256); the larger sizes use random models)")
+    print(f"{'nx':>4} {'Riccati [s]':>12} {'margin':>9}   random stable A, nu = 4, W = GGᵀ/n - 0.05 I")
+    rng = np.random.default_rng(0)
+    for nx in (64, 128, 256):
+        lqa = _random_lqa(rng, nx, 4)
+        r, t_r = _timed(lambda: quadratic_storage(lqa, psd=False, method="riccati"))
+        ns.append(nx); tr.append(t_r)
+        print(f"{nx:>4} {t_r:>12.3f} {r.margin:>9.4g}")
     print(f"growth exponent of the Riccati certificate over nx: {_exponent(ns, tr):.2f}")
 
-    print("\nOCP build (N = 20 and nx = 8 over N) against a plain nlpsol build of the same OCP")
-    print(f"{'nx':>4} {'N':>4} {'OCPSolver [s]':>14} {'plain nlpsol [s]':>17} {'ratio':>6}")
-    for n_t, N in ((1, 20), (4, 20), (16, 20), (32, 20), (4, 100), (4, 400)):
+    print("\nOCP build (N = 20 and nx = 8 over N) against a plain nlpsol build of the same OCP;")
+    print("'+ solve' adds the first solve from 0.9 x̄ + 0.05 (cold), where lazily built parts are built")
+    print(f"{'nx':>4} {'N':>4} {'scheme':>6} {'OCPSolver [s]':>14} {'+ solve [s]':>12} {'plain nlpsol [s]':>17} "
+          f"{'+ solve [s]':>12} {'ratio':>6} {'ratio + solve':>14}")
+    for n_t, N, scheme in ((1, 20, "iii"), (4, 20, "iii"), (16, 20, "iii"), (32, 20, "iii"), (4, 100, "iii"),
+                           (4, 400, "iii"), (4, 20, "i"), (32, 20, "i")):
         prob = lq.models.cstr_chain(n_t)
         ss = lq.solve_steady_state(prob, n_starts=2)
         lqa = lq.linearize(prob, ss)
         st = lq.storage_for(lqa)  # the storage is not part of the build here
-        _, t_l = _timed(lambda: lq.OCPSolver(prob, N, "iii", ss, storage=st))
-        _, t_p = _timed(lambda: ca.nlpsol("p", "ipopt", _plain_nlp(prob, N, ss),
-                                          {"ipopt": {"print_level": 0}, "print_time": False}))
-        print(f"{2 * n_t:>4} {N:>4} {t_l:>14.2f} {t_p:>17.2f} {t_l / t_p:>6.1f}")
+        x0 = 0.9 * ss.x + 0.05
+        S, t_l = _timed(lambda: lq.OCPSolver(prob, N, scheme, ss, storage=st))
+        _, t_ls = _timed(lambda: S.solve(x0))
+        (T, lbx, ubx), t_p = _timed(lambda: _plain_ocp(prob, N, ss, scheme))
+        guess = np.concatenate([np.tile(ss.x, N + 1), np.tile(ss.u, N)])
+        _, t_ps = _timed(lambda: T(x0=guess, p=x0, lbx=lbx, ubx=ubx, lbg=0, ubg=0))
+        print(f"{2 * n_t:>4} {N:>4} {scheme:>6} {t_l:>14.3f} {t_ls:>12.3f} {t_p:>17.3f} {t_ps:>12.3f} "
+              f"{t_l / t_p:>6.2f} {(t_l + t_ls) / (t_p + t_ps):>14.2f}")
 
     bench_scale_closed_loop(repeats)
 
@@ -266,22 +282,42 @@ def bench_scale(repeats: int) -> None:
         print(f"{N:>5} {1e3 * a:>17.2f} {1e3 * b:>24.2f}")
     print(f"growth exponents over N: lq_feedback {_exponent(Ns, tf):.2f}, set-up {_exponent(Ns, tq):.2f}")
 
-    print("\ncompare_lq_nl (scheme iii) over N, nx = 8")
-    Ns, tc = (10, 50, 200), []
+    print("\ncompare_lq_nl (scheme iii) and check_assumptions (every scheme) over N, nx = 8")
+    print(f"{'N':>5} {'compare_lq_nl [s]':>18} {'check_assumptions [s]':>22}")
+    Ns, tc, ta = (10, 50, 200, 400), [], []
     for N in Ns:
         lq.clear_cache()
         _, t = _timed(lambda: lq.compare_lq_nl(prob, N, "iii", steady_state=ss))
-        tc.append(t)
-        print(f"{N:>5} {t:>8.2f} s")
-    print(f"growth exponent over N: {_exponent(Ns, tc):.2f}")
+        lq.clear_cache()
+        _, t2 = _timed(lambda: lq.check_assumptions(prob, N=N, steady_state=ss))
+        tc.append(t); ta.append(t2)
+        print(f"{N:>5} {t:>18.2f} {t2:>22.2f}")
+    print(f"growth exponents over N: compare_lq_nl {_exponent(Ns, tc):.2f}, check_assumptions {_exponent(Ns, ta):.2f}")
 
 
-def _plain_ocp(prob, N, ss):
-    """The scheme (iii) OCP as a user would write it for plain CasADi/Ipopt: SX, multiple shooting."""
+def _random_lqa(rng, nx: int, nu: int):
+    """A well-scaled random LQ approximation: stable A, W with a negative eigenvalue."""
+    from lqempc.lq import LQApproximation
+
+    A = rng.normal(size=(nx, nx))
+    A *= 0.9 / np.abs(np.linalg.eigvals(A)).max()
+    B = rng.normal(size=(nx, nu))
+    G = rng.normal(size=(nx + nu, nx + nu))
+    W = G @ G.T / (nx + nu) - 0.05 * np.eye(nx + nu)
+    z = np.zeros
+    return LQApproximation(A=A, B=B, C=z((0, nx)), D=z((0, nu)), Q=W[:nx, :nx], S=W[:nx, nx:], R=W[nx:, nx:],
+                           q=z(nx), r=z(nu), g_bar=z(0), x_bar=z(nx), u_bar=z(nu), lam_bar=z(nx), mu_bar=z(0))
+
+
+def _plain_ocp(prob, N, ss, scheme: str = "iii"):
+    """The OCP as a user would write it for plain CasADi/Ipopt: SX, multiple shooting.
+
+    Scheme (iii), or (i) with ``x_N = x̄``.
+    """
     import casadi as ca
 
     xhat = ca.SX.sym("xhat", prob.nx)
-    nlp = _plain_nlp(prob, N, ss)
+    nlp = _plain_nlp(prob, N, ss, scheme)
     X0 = nlp["x"][:prob.nx]
     nlp.update(p=xhat, g=ca.vertcat(X0 - xhat, nlp["g"]))
     S = ca.nlpsol("plain", "ipopt", nlp, {"ipopt": {"print_level": 0, "sb": "yes"}, "print_time": False})
@@ -327,14 +363,18 @@ def bench_scale_closed_loop(repeats: int) -> None:
             print(f"{nx:>4} {N:>4} {1e3 * a:>17.2f} {1e3 * b:>12.2f} {a / b:>9.1f} {du:>9.1e}")
 
 
-def _plain_nlp(prob, N, ss) -> dict:
-    """The scheme (iii) OCP written as a plain CasADi NLP (multiple shooting), for build-time comparison."""
+def _plain_nlp(prob, N, ss, scheme: str = "iii") -> dict:
+    """The OCP of scheme (iii) or (i) written as a plain CasADi NLP (multiple shooting)."""
     import casadi as ca
 
     X = [ca.SX.sym(f"x{k}", prob.nx) for k in range(N + 1)]
     U = [ca.SX.sym(f"u{k}", prob.nu) for k in range(N)]
-    J = sum(prob.ell(X[k], U[k]) for k in range(N)) + ca.dot(ss.lam, X[N])
+    J = sum(prob.ell(X[k], U[k]) for k in range(N))
+    if scheme == "iii":
+        J += ca.dot(ss.lam, X[N])
     g = [X[k + 1] - prob.f(X[k], U[k]) for k in range(N)]
+    if scheme == "i":
+        g.append(X[N] - ss.x)
     return {"x": ca.vertcat(*X, *U), "f": J, "g": ca.vertcat(*g)}
 
 

@@ -110,7 +110,7 @@ def frequency_bound(A, B, W, n_freq: int = 48, refine: int = 24) -> float:
     return best
 
 
-def riccati_storage(lqa: LQApproximation, *, inputs=None, t_max: float = 1.0, rtol: float = 1e-7,
+def riccati_storage(lqa: LQApproximation, *, inputs=None, t_max: float = 1.0, rtol: float = 1e-6,
                     p_bound: float = 1e4):
     """Largest ``t <= t_max`` with a storage ``P`` (symmetric) such that ``W̃(P) ⪰ tI``, by bisection.
 
@@ -123,7 +123,9 @@ def riccati_storage(lqa: LQApproximation, *, inputs=None, t_max: float = 1.0, rt
     t_max : float
         Cap of the margin (the SDP's normalisation ``t <= 1``).
     rtol : float
-        Bisection tolerance relative to ``max(1, ‖W‖₂)``.
+        Tolerance of the margin relative to ``max(1, ‖W‖₂)``: the returned
+        ``t`` has a checked storage, and no storage has a margin above
+        ``t + rtol·max(1, ‖W‖₂)`` at the sampled frequencies.
     p_bound : float
         A storage with entries above this is not accepted (the SDP's bound).
 
@@ -139,25 +141,62 @@ def riccati_storage(lqa: LQApproximation, *, inputs=None, t_max: float = 1.0, rt
     A, B, W = lqa.A, lqa.B[:, keep], lqa.W[np.ix_(idx, idx)]
     scale = max(1.0, float(np.linalg.norm(W, 2)))
     ok = lambda P: P is not None and float(np.abs(P).max(initial=0.0)) <= p_bound
-    # bracket: the frequency condition bounds the margin from above, and usually tightly; a
-    # storage a little below it (checked) saves most of the bisection (27 → about 10 DAREs)
+    # The frequency condition bounds the margin from above, and by the strict KYP lemma (which
+    # needs no controllability) that bound is the margin itself wherever it is sampled finely
+    # enough.  So a storage checked at ``rtol`` below it usually ends the search with one DARE;
+    # otherwise the bound was loose, and bisection brackets the margin (about 25 DAREs).
+    t_up = frequency_bound(A, B, W)
+    hi = min(t_max, t_up) if np.isfinite(t_up) else t_max
+    if hi == t_max:  # the cap, not the bound: the margin may lie above it
+        P_hi = riccati_margin_at(A, B, W, hi)
+        if ok(P_hi):
+            return P_hi, hi
+    t1 = hi - rtol * scale
+    P = riccati_margin_at(A, B, W, t1)
+    if ok(P):
+        return P, t1
+    if P is not None:  # a storage, but above p_bound: the bound sets the margin
+        found = _secant_to_bound(A, B, W, t1, P, rtol * scale, p_bound, ok)
+        if found is not None:
+            return found
     floor = -(scale + 1.0)
     P_floor = riccati_margin_at(A, B, W, floor)
     if not ok(P_floor):  # no stabilizing solution even for W - tI ≻ 0: the test cannot decide
         return None
-    t_up = frequency_bound(A, B, W)
-    hi = min(t_max, t_up + rtol * scale) if np.isfinite(t_up) else t_max
-    P_hi = riccati_margin_at(A, B, W, hi)
-    if ok(P_hi):
-        return P_hi, hi
     lo, P_lo = floor, P_floor
+    hi = t1
     for gap in (1e-5, 1e-3):  # a storage just below the bound; else the bound was loose (bisect all)
         P = riccati_margin_at(A, B, W, hi - gap * scale)
         if ok(P):
             lo, P_lo = hi - gap * scale, P
             break
         hi = hi - gap * scale
-    while hi - lo > rtol * scale:
+    return _bisect(A, B, W, lo, P_lo, hi, rtol * scale, ok)
+
+
+def _secant_to_bound(A, B, W, t1: float, P1: np.ndarray, tol: float, p_bound: float, ok):
+    """The margin where ``max|P(t)| = p_bound``, by secant steps on ``max|P|`` (close to linear
+    in ``t`` there), then bisection; ``None`` when the steps do not get inside the bound."""
+    hi, last = t1, (t1, float(np.abs(P1).max()))
+    t = t1 - tol
+    for _ in range(4):
+        P = riccati_margin_at(A, B, W, t)
+        if P is None:
+            return None
+        m = float(np.abs(P).max())
+        if m <= p_bound:
+            return _bisect(A, B, W, t, P, hi, tol, ok)
+        slope = (last[1] - m) / (last[0] - t)
+        if not slope > 0:
+            return None
+        hi, last = t, (t, m)
+        t -= (m - 0.999 * p_bound) / slope
+    return None
+
+
+def _bisect(A, B, W, lo: float, P_lo: np.ndarray, hi: float, tol: float, ok) -> tuple:
+    """Bisection on ``t`` between a margin with a storage (``lo``) and one without (``hi``)."""
+    while hi - lo > tol:
         mid = 0.5 * (lo + hi)
         P = riccati_margin_at(A, B, W, mid)
         if ok(P):
