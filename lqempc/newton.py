@@ -148,38 +148,50 @@ class RiccatiNewton:
         return float(pr), float(max(np.abs(du).max(), np.abs(self._qN - lam[-1]).max()))
 
     def _step(self, x0, X, F, J, G, H):
-        """One Riccati solve of the Newton LQ problem; ``None`` when a ``Q^uu_k`` is not positive definite."""
-        nx, N = self.prob.nx, self.N
-        P, p = np.zeros((nx, nx)), self._qN.copy()
-        Ks, Ps, ps = [None] * N, [None] * (N + 1), [None] * (N + 1)
-        Ps[N], ps[N] = P, p
+        """One Riccati solve of the Newton LQ problem; ``None`` when a ``Q^uu_k`` is not positive definite.
+
+        The recursion runs on the homogeneous form: with ``z̃ = (x, 1, u)``
+        the affine terms (``c_k``, ``∇ℓ_k``, ``p_k``) join the matrices, and a
+        stage is three products and a Schur complement (fewer numpy calls: the
+        loop is interpreted, and at small ``nx`` their overhead dominates).
+        """
+        nx, nu, N = self.prob.nx, self.prob.nu, self.N
+        n1 = nx + 1
         c = F - X[1:]
-        nz, scalar = J.shape[2], self.prob.nu == 1
-        Jc = np.concatenate([J, c[:, :, None]], axis=2)  # [A_k B_k c_k]
+        # J̃_k = [[A, c, B], [0, 1, 0]] and H̃_k = [[H_xx, g_x, H_xu], [g_xᵀ, 0, g_uᵀ], [H_ux, g_u, H_uu]]
+        Jt = np.zeros((N, n1, n1 + nu))
+        Jt[:, :nx, :nx], Jt[:, :nx, nx], Jt[:, :nx, n1:], Jt[:, nx, nx] = J[:, :, :nx], c, J[:, :, nx:], 1.0
+        Ht = np.zeros((N, n1 + nu, n1 + nu))
+        Ht[:, :nx, :nx], Ht[:, :nx, n1:], Ht[:, n1:, :nx], Ht[:, n1:, n1:] = (
+            H[:, :nx, :nx], H[:, :nx, nx:], H[:, nx:, :nx], H[:, nx:, nx:])
+        Ht[:, :nx, nx], Ht[:, nx, :nx], Ht[:, n1:, nx], Ht[:, nx, n1:] = G[:, :nx], G[:, :nx], G[:, nx:], G[:, nx:]
+        Pt = np.zeros((n1, n1))
+        Pt[:nx, nx] = Pt[nx, :nx] = self._qN
+        Ps, Ks = [None] * (N + 1), [None] * N
+        Ps[N] = Pt
+        scalar = nu == 1
         for k in range(N - 1, -1, -1):
-            M = Jc[k].T @ (P @ Jc[k])  # [A B c]ᵀ P [A B c]: Q's blocks and Jᵀ P c in one product
-            Q = H[k] + M[:nz, :nz]
-            q = G[k] + M[:nz, nz] + J[k].T @ p
-            Quu, rhs = Q[nx:, nx:], np.column_stack([Q[nx:, :nx], q[nx:]])
+            M = Ht[k] + Jt[k].T @ (Pt @ Jt[k])
+            Quu, Qux = M[n1:, n1:], M[n1:, :n1]
             if scalar:  # one input: the test and the solve are a division
                 if not Quu[0, 0] > 0.0:
                     return None
-                Kk = rhs / -Quu[0, 0]
+                K = Qux / -Quu[0, 0]
             else:
                 try:
                     np.linalg.cholesky(Quu)  # the reduced Hessian's test; raises unless positive definite
                 except np.linalg.LinAlgError:
                     return None
-                Kk = -np.linalg.solve(Quu, rhs)  # [K_k, k_k]
-            P = Q[:nx, :nx] + Q[nx:, :nx].T @ Kk[:, :nx]
-            p = q[:nx] + Q[nx:, :nx].T @ Kk[:, nx]
-            Ks[k], Ps[k], ps[k] = Kk, P, p
-        dX, dU = np.zeros_like(X), np.zeros((N, self.prob.nu))
+                K = -np.linalg.solve(Quu, Qux)  # [K_k, k_k]
+            Pt = M[:n1, :n1] + Qux.T @ K
+            Ps[k], Ks[k] = Pt, K
+        dX, dU = np.zeros_like(X), np.zeros((N, nu))
         dX[0] = x0 - X[0]
         for k in range(N):
             dU[k] = Ks[k][:, :nx] @ dX[k] + Ks[k][:, nx]
             dX[k + 1] = J[k] @ np.concatenate([dX[k], dU[k]]) + c[k]
-        lam = np.einsum("kij,kj->ki", np.array(Ps), dX) + np.array(ps)
+        Pa = np.array(Ps)
+        lam = np.einsum("kij,kj->ki", Pa[:, :nx, :nx], dX) + Pa[:, :nx, nx]
         if not np.all(np.isfinite(lam)):
             return None
         return dX, dU, lam

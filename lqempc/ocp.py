@@ -285,7 +285,15 @@ class OCPSolver:
             from .lq import linearize
 
             st = storage if storage is not None else storage_for(linearize(prob, ss), psd=True)
-            if st.convexifies:
+            n_eq = (N + 2) * nx if te else 0
+            if n_eq > L.nw:
+                # more equations than unknowns: the SQP failed in every case tried (the reactor at
+                # N = 1, even from x̂ = x̄; chains of 16 and 32 tanks), and its infeasible QPs took
+                # 83 s (nx = 32) and 759 s (nx = 64, N = 20) to fail; Ipopt refuses such an NLP at once
+                self.method = "ipopt"
+                self.note = (f"x_N = x̄ leaves {n_eq} equality constraints for {L.nw} unknowns "
+                             f"(N·nu = {N * prob.nu} < nx = {nx})")
+            elif st.convexifies:
                 self.P = st.P
                 if self._newton is None:
                     self._build_sqp()

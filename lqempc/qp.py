@@ -29,7 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .convexify import convexify, stage_hessians
-from .convexity import equality_qp_data, stage_permutation
+from .convexity import equality_qp_data, repeated_block_diag, stage_permutation
 from .dissipativity import QuadraticStorage
 from .exceptions import ModelError, SolverError
 from .lq import LQApproximation
@@ -116,7 +116,7 @@ class LQOCPSolver:
         W0, Ws = stage_hessians(lqa, cv.P, cv.f, cv.rho0, cv.active_rows)
         HN = PN + (0 * cv.P if te else cv.P)  # x_N = x̄ is fixed in (i): the constant term is dropped
         blocks = [W0] + [Ws] * (N - 1) + [HN] + ([np.zeros((nu, nu))] if aux else [])
-        Hs = sp.block_diag(blocks, format="csr")
+        Hs = repeated_block_diag(blocks)
         perm = np.concatenate([stage_permutation(nx, nu, N), np.arange(nX + nU, nv)])
         Pm = sp.csr_matrix((np.ones(nv), (perm, np.arange(nv))), shape=(nv, nv))
         H = Pm @ Hs @ Pm.T
