@@ -146,10 +146,9 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
     directions : array_like, optional
         Rows are directions (normalised here); default :func:`default_directions`.
     solver : {"auto", "clarabel", "osqp"}
-        Solver of the LQ-OCP.  ``"auto"``: in schemes (ii) and (iii) the
-        exact Riccati solution wherever it certifies that no inequality is
-        active (:func:`solve_lq_ocp` with ``solver="riccati"``), Clarabel
-        elsewhere and in scheme (i).
+        Solver of the LQ-OCP.  ``"auto"``: the exact Riccati solution
+        wherever it certifies that no inequality is active
+        (:func:`solve_lq_ocp` with ``solver="riccati"``), Clarabel elsewhere.
 
     Returns
     -------
@@ -193,7 +192,7 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, steady_state: Optional[Stea
         V = unobservable_subspace(lqa.A, lqa.B)
     auto = solver == "auto"
     lqs = lq_solver(lqa, N, s, "clarabel" if auto else solver)  # SolverError when the LQ-OCP is not convex
-    fast = auto and s is not Scheme.TERMINAL_EQUALITY
+    fast = auto
     nl = ocp_solver(prob, N, s, ss, storage=storage_for(lqa, psd=True))
     proj = np.eye(prob.nx) - V @ V.T if V is not None and V.shape[1] else None
     keys = QUANTITIES + ("mu",) + (("lam_raw",) if proj is not None else ())

@@ -49,6 +49,8 @@ class NewtonResult:
         Adjoints in lqempc's convention (``λ_0`` of ``x̂ - x_0``).
     cost : float
     iterations : int
+    nu : ndarray or None
+        Multiplier of ``x_N = x̄`` (scheme i).
     """
 
     success: bool
@@ -58,6 +60,7 @@ class NewtonResult:
     lam: np.ndarray
     cost: float
     iterations: int
+    nu: Optional[np.ndarray] = None
 
 
 class RiccatiNewton:
@@ -68,8 +71,8 @@ class RiccatiNewton:
     prob : EconomicOCP
     N : int
     scheme : Scheme
-        Schemes (ii) and (iii) only; the terminal equality of (i) is not
-        handled here.
+        Any of the three; the terminal equality ``x_N = x̄`` of (i) enters
+        the recursion with its multiplier ``ν``.
     steady_state : SteadyState
         Its ``λ̄`` is the terminal gradient of scheme (iii).
     tol : float
@@ -139,62 +142,88 @@ class RiccatiNewton:
         F, J, G, H, ell, h = out
         return F, J.transpose(0, 2, 1), G, H, float(ell.sum()), h
 
-    def _residuals(self, x0, X, lam, F, J, G) -> tuple[float, float]:
+    def _residuals(self, x0, X, lam, nu, F, J, G) -> tuple[float, float]:
         nx = self.prob.nx
         pr = max(np.abs(x0 - X[0]).max(), np.abs(F - X[1:]).max())
         At_lam = np.einsum("kij,ki->kj", J, lam[1:])  # [A_k B_k]ᵀ λ_{k+1}
         du = G + At_lam
         du[:, :nx] -= lam[:-1]
-        return float(pr), float(max(np.abs(du).max(), np.abs(self._qN - lam[-1]).max()))
+        dN = self._qN - lam[-1]
+        if nu is not None:  # x_N = x̄ with multiplier ν
+            pr = max(pr, np.abs(X[-1] - self.ss.x).max())
+            dN = dN + nu
+        return float(pr), float(max(np.abs(du).max(), np.abs(dN).max()))
 
     def _step(self, x0, X, F, J, G, H):
-        """One Riccati solve of the Newton LQ problem; ``None`` when a ``Q^uu_k`` is not positive definite.
+        """One Riccati solve of the Newton LQ problem: ``(dX, dU, λ, ν)``, or the reason there is none.
 
-        The recursion runs on the homogeneous form: with ``z̃ = (x, 1, u)``
-        the affine terms (``c_k``, ``∇ℓ_k``, ``p_k``) join the matrices, and a
-        stage is three products and a Schur complement (fewer numpy calls: the
-        loop is interpreted, and at small ``nx`` their overhead dominates).
+        The recursion runs on the homogeneous form: with ``x̂ = (x, 1)``, and
+        ``x̂ = (x, 1, ν)`` for the terminal equality of scheme (i), the affine
+        terms (``c_k``, ``∇ℓ_k``, ``p_k``) and the multiplier ``ν`` of
+        ``x_N = x̄`` join the matrices, and a stage is three products and a
+        Schur complement (few numpy calls: the loop is interpreted, and at
+        small ``nx`` their overhead dominates).  ``ν`` then solves the small
+        system ``∂V_0/∂ν = 0``, by least squares since it is singular when
+        ``(A, B)`` has uncontrollable modes; a residual left there means the
+        linearised ``x_N = x̄`` is not reachable.
         """
         nx, nu, N = self.prob.nx, self.prob.nu, self.N
+        te = self.scheme is Scheme.TERMINAL_EQUALITY
         n1 = nx + 1
+        m = n1 + (nx if te else 0)  # dimension of x̂
         c = F - X[1:]
-        # J̃_k = [[A, c, B], [0, 1, 0]] and H̃_k = [[H_xx, g_x, H_xu], [g_xᵀ, 0, g_uᵀ], [H_ux, g_u, H_uu]]
-        Jt = np.zeros((N, n1, n1 + nu))
-        Jt[:, :nx, :nx], Jt[:, :nx, nx], Jt[:, :nx, n1:], Jt[:, nx, nx] = J[:, :, :nx], c, J[:, :, nx:], 1.0
-        Ht = np.zeros((N, n1 + nu, n1 + nu))
-        Ht[:, :nx, :nx], Ht[:, :nx, n1:], Ht[:, n1:, :nx], Ht[:, n1:, n1:] = (
+        # Ĵ_k = [[A, c, 0, B], [0, 1, 0, 0], [0, 0, I, 0]], Ĥ_k = [[H_xx, g_x, 0, H_xu], [g_xᵀ, 0, 0, g_uᵀ], 0, [H_ux, g_u, 0, H_uu]]
+        Jt = np.zeros((N, m, m + nu))
+        Jt[:, :nx, :nx], Jt[:, :nx, nx], Jt[:, :nx, m:], Jt[:, nx, nx] = J[:, :, :nx], c, J[:, :, nx:], 1.0
+        Jt[:, n1:m, n1:m] = np.eye(m - n1)
+        Ht = np.zeros((N, m + nu, m + nu))
+        Ht[:, :nx, :nx], Ht[:, :nx, m:], Ht[:, m:, :nx], Ht[:, m:, m:] = (
             H[:, :nx, :nx], H[:, :nx, nx:], H[:, nx:, :nx], H[:, nx:, nx:])
-        Ht[:, :nx, nx], Ht[:, nx, :nx], Ht[:, n1:, nx], Ht[:, nx, n1:] = G[:, :nx], G[:, :nx], G[:, nx:], G[:, nx:]
-        Pt = np.zeros((n1, n1))
+        Ht[:, :nx, nx], Ht[:, nx, :nx], Ht[:, m:, nx], Ht[:, nx, m:] = G[:, :nx], G[:, :nx], G[:, nx:], G[:, nx:]
+        Pt = np.zeros((m, m))
         Pt[:nx, nx] = Pt[nx, :nx] = self._qN
+        if te:  # ½x̂ᵀP̂x̂ ∋ νᵀ(x_N + X_N - x̄)
+            Pt[:nx, n1:] = Pt[n1:, :nx] = np.eye(nx)
+            Pt[nx, n1:] = Pt[n1:, nx] = X[-1] - self.ss.x
         Ps, Ks = [None] * (N + 1), [None] * N
         Ps[N] = Pt
         scalar = nu == 1
         for k in range(N - 1, -1, -1):
             M = Ht[k] + Jt[k].T @ (Pt @ Jt[k])
-            Quu, Qux = M[n1:, n1:], M[n1:, :n1]
+            Quu, Qux = M[m:, m:], M[m:, :m]
             if scalar:  # one input: the test and the solve are a division
                 if not Quu[0, 0] > 0.0:
-                    return None
+                    return "reduced Hessian not positive definite"
                 K = Qux / -Quu[0, 0]
             else:
                 try:
                     np.linalg.cholesky(Quu)  # the reduced Hessian's test; raises unless positive definite
                 except np.linalg.LinAlgError:
-                    return None
-                K = -np.linalg.solve(Quu, Qux)  # [K_k, k_k]
-            Pt = M[:n1, :n1] + Qux.T @ K
+                    return "reduced Hessian not positive definite"
+                K = -np.linalg.solve(Quu, Qux)  # [K_k, k_k, (K_ν)]
+            Pt = M[:m, :m] + Qux.T @ K
             Ps[k], Ks[k] = Pt, K
-        dX, dU = np.zeros_like(X), np.zeros((N, nu))
-        dX[0] = x0 - X[0]
+        xh = np.zeros(m)
+        xh[:nx], xh[nx] = x0 - X[0], 1.0
+        nu_t = None
+        if te:  # maximise V_0 over ν: P̂_νν ν = -P̂_ν,(x,1) x̂
+            A_, b_ = Pt[n1:, n1:], -Pt[n1:, :n1] @ xh[:n1]
+            nu_t = np.linalg.lstsq(A_, b_, rcond=None)[0]
+            if np.abs(A_ @ nu_t - b_).max() > 1e-8 * max(1.0, np.abs(b_).max()):
+                return "x_N = x̄ not reachable"
+            xh[n1:] = nu_t
+        dX, dU, lam = np.zeros_like(X), np.zeros((N, nu)), np.zeros_like(X)
+        dX[0] = xh[:nx]
         for k in range(N):
-            dU[k] = Ks[k][:, :nx] @ dX[k] + Ks[k][:, nx]
+            xh[:nx] = dX[k]
+            lam[k] = Ps[k][:nx] @ xh
+            dU[k] = Ks[k] @ xh
             dX[k + 1] = J[k] @ np.concatenate([dX[k], dU[k]]) + c[k]
-        Pa = np.array(Ps)
-        lam = np.einsum("kij,kj->ki", Pa[:, :nx, :nx], dX) + Pa[:, :nx, nx]
+        xh[:nx] = dX[N]
+        lam[N] = Ps[N][:nx] @ xh
         if not np.all(np.isfinite(lam)):
-            return None
-        return dX, dU, lam
+            return "not finite"
+        return dX, dU, lam, nu_t
 
     def _feasible(self, X, U, uN, h) -> bool:
         prob, N = self.prob, self.N
@@ -208,28 +237,33 @@ class RiccatiNewton:
         return True
 
     def solve(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, lam: Optional[np.ndarray],
-              uN: Optional[np.ndarray] = None) -> NewtonResult:
-        """Newton iterations from ``(X, U, lam)`` (``lam = None``: ``λ̄`` at every stage)."""
+              uN: Optional[np.ndarray] = None, nu: Optional[np.ndarray] = None) -> NewtonResult:
+        """Newton iterations from ``(X, U, lam)`` (``lam = None``: ``λ̄`` at every stage; ``nu``:
+        the multiplier of ``x_N = x̄`` in scheme (i), ``λ̄`` when omitted)."""
         X, U = np.array(X, float), np.array(U, float)
         lam = np.tile(self.ss.lam, (self.N + 1, 1)) if lam is None else np.array(lam, float)
+        if self.scheme is Scheme.TERMINAL_EQUALITY:
+            nu = self.ss.lam.copy() if nu is None else np.array(nu, float)
+        else:
+            nu = None
         status = f"no convergence in {self.max_iter} Newton steps"
         for it in range(self.max_iter + 1):
             F, J, G, H, cost, h = self._evaluate(X, U, lam)
             if not (np.all(np.isfinite(F)) and np.all(np.isfinite(H)) and np.all(np.isfinite(lam))):
                 status = "not finite"
                 break
-            pr, du = self._residuals(x0, X, lam, F, J, G)
+            pr, du = self._residuals(x0, X, lam, nu, F, J, G)
             if pr <= self.tol and du <= self.tol:
                 if not self._feasible(X, U, uN, h):
                     status = "inequality active"
                     break
                 cost += float(self._qN @ X[-1])
-                return NewtonResult(True, "Solve_Succeeded", X, U, lam, cost, it)
+                return NewtonResult(True, "Solve_Succeeded", X, U, lam, cost, it, nu)
             if it == self.max_iter:
                 break
             step = self._step(x0, X, F, J, G, H)
-            if step is None:
-                status = "reduced Hessian not positive definite"
+            if isinstance(step, str):
+                status = step
                 break
-            X, U, lam = X + step[0], U + step[1], step[2]
-        return NewtonResult(False, status, X, U, lam, float("nan"), it)
+            X, U, lam, nu = X + step[0], U + step[1], step[2], step[3]
+        return NewtonResult(False, status, X, U, lam, float("nan"), it, nu)

@@ -278,7 +278,9 @@ class OCPSolver:
         self._sqp_failures = 0  # consecutive; after MAX_SQP_FAILURES the solver uses Ipopt only
         self._sqp_options = sqp_options or {}
         self._newton = None
-        if method == "sqp" and newton and self.scheme is not Scheme.TERMINAL_EQUALITY:
+        if method == "sqp" and newton and not te:
+            # not in scheme (i): where (A, B) has uncontrollable modes (the reactor) x_N = x̄ is
+            # rank-deficient, the multipliers are not unique, and Newton's KKT matrix is singular
             self._newton = RiccatiNewton(prob, N, self.scheme, ss, tol=1e-9)
         if method == "sqp":
             from .dissipativity import storage_for
@@ -518,7 +520,8 @@ class OCPSolver:
         note = self.note
         dt = 0.0
         if self._newton is not None:
-            sol, dt = self._solve_newton(x0, w0, warm_start.lam if lam_g0 is not None else None)
+            sol, dt = self._solve_newton(x0, w0, *((warm_start.lam, warm_start.terminal_multiplier)
+                                                   if lam_g0 is not None else (None, None)))
             if sol is not None:
                 return sol
             self._build_sqp()
@@ -555,14 +558,14 @@ class OCPSolver:
         dt += time.perf_counter() - t0
         return self._solution(res, self._ipopt.stats(), dt, raise_on_failure, "ipopt", None, note)
 
-    def _solve_newton(self, x0: np.ndarray, w0: np.ndarray,
-                      lam: Optional[np.ndarray]) -> tuple[Optional[OCPSolution], float]:
+    def _solve_newton(self, x0: np.ndarray, w0: np.ndarray, lam: Optional[np.ndarray],
+                      nu: Optional[np.ndarray]) -> tuple[Optional[OCPSolution], float]:
         """The Newton–Riccati path; ``(None, time spent)`` when it does not apply."""
         X, U, uN = self.layout.unpack(w0)
         if uN is None and self.layout.aux:
             uN = self.steady_state.u
         t0 = time.perf_counter()
-        r = self._newton.solve(x0, X, U, lam, uN)
+        r = self._newton.solve(x0, X, U, lam, uN, nu)
         dt = time.perf_counter() - t0
         if not r.success:
             return None, dt
@@ -571,7 +574,7 @@ class OCPSolver:
         mu = np.zeros((N + 1, 2 * prob.nx + 2 * prob.nu + prob.nh))
         return OCPSolution(
             x=r.X.copy(), u=r.U.copy(), lam=r.lam.copy(), mu=mu, cost=r.cost, success=True, status=r.status,
-            message=msg, solver="newton-riccati", solve_time=dt, scheme=self.scheme,
+            message=msg, solver="newton-riccati", solve_time=dt, scheme=self.scheme, terminal_multiplier=r.nu,
             u_terminal=None if uN is None else np.array(uN, float), iterations=r.iterations,
         ), dt
 

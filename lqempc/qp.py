@@ -294,40 +294,38 @@ class LQOCPSolver:
 def riccati_solution(lqa: LQApproximation, x0, N: int, scheme, *, tol: float = 1e-9) -> OCPSolution:
     """The LQ-OCP's solution by the Riccati recursion, exact when no inequality is active.
 
-    Schemes (ii) and (iii) (their adjoints are unique).  The primal trajectory
-    follows the stage gains of :func:`lqempc.riccati.riccati_recursion`; the
-    adjoints the Euler–Lagrange equations ``λ_N = p_N``,
-    ``λ_k = Aᵀλ_{k+1} + QΔx_k + SΔu_k + q``.  Inactivity is certified: every
+    Schemes (ii) and (iii): the primal trajectory follows the stage gains of
+    :func:`lqempc.riccati.riccati_recursion`, the adjoints (unique) the
+    Euler–Lagrange equations ``λ_N = p_N``, ``λ_k = Aᵀλ_{k+1} + QΔx_k + SΔu_k + q``.
+    Scheme (i): one Newton–Riccati step (:class:`lqempc.newton.RiccatiNewton`)
+    with the multiplier ``ν`` of ``x_N = x̄``; where ``(A, B)`` has
+    uncontrollable modes the adjoints are not unique and these are the ones of
+    the least-squares ``ν``, and ``success=False`` with status
+    ``"x_N = x̄ not reachable"`` when ``x0`` is off the reachable set.  Inactivity is certified: every
     inequality row must hold with slack ``> tol·max(1, |bound|)``; otherwise
     ``success=False`` with status ``"inequality active"`` (solve with OSQP or
-    Clarabel instead).  Not convex: ``SolverError``, as for the QP solvers.
+    Clarabel instead).  Not convex: ``SolverError``, as for the QP solvers
+    (scheme i: ``success=False`` when a stage's ``Q^uu`` is not positive
+    definite, which the recursion with free ``x_N`` needs).
     """
-    from .riccati import recursion_for
-
     s = as_scheme(scheme)
     N = check_horizon(N)
-    if s is Scheme.TERMINAL_EQUALITY:
-        raise ModelError("the Riccati fast path covers schemes (ii) and (iii); use solver='osqp' or 'clarabel' for (i)")
     x0 = np.asarray(x0, float).reshape(-1)
     if x0.shape != (lqa.nx,) or not np.all(np.isfinite(x0)):
         raise ModelError(f"x0 must be a finite vector of length {lqa.nx}, got {x0!r}")
     t0 = time.perf_counter()
-    rr = recursion_for(lqa, N, s)
-    if not rr.strictly_convex:
-        from .convexity import lq_ocp_convexity
-
-        raise SolverError(f"{lq_ocp_convexity(lqa, N, s).describe()}: no Riccati solution", "not convex")
     nx, nu = lqa.nx, lqa.nu
-    dX, dU = np.zeros((N + 1, nx)), np.zeros((N, nu))
-    dX[0] = x0 - lqa.x_bar
-    for k, (K, kk) in enumerate(rr.gains):
-        dU[k] = K @ dX[k] + kk
-        dX[k + 1] = lqa.A @ dX[k] + lqa.B @ dU[k]
-    PN, pN = lqa.terminal_cost(s)
-    lam = np.zeros((N + 1, nx))
-    lam[N] = PN @ dX[N] + pN
-    for k in range(N - 1, -1, -1):
-        lam[k] = lqa.A.T @ lam[k + 1] + lqa.Q @ dX[k] + lqa.S @ dU[k] + lqa.q
+    nu_t = None
+    if s is Scheme.TERMINAL_EQUALITY:
+        r = _lq_newton(lqa, N).solve(x0, np.tile(lqa.x_bar, (N + 1, 1)), np.tile(lqa.u_bar, (N, 1)), None)
+        if not r.success:
+            return OCPSolution(x=r.X, u=r.U, lam=r.lam, mu=np.zeros((N + 1, lqa.C.shape[0])), cost=np.nan,
+                               success=False, status=r.status, message=f"riccati: {r.status}", solver="riccati",
+                               solve_time=time.perf_counter() - t0, scheme=s)
+        dX, dU, lam, nu_t = r.X - lqa.x_bar, r.U - lqa.u_bar, r.lam, r.nu
+        PN, pN = lqa.terminal_cost(s)
+    else:
+        dX, dU, lam, PN, pN = _riccati_trajectory(lqa, x0, N, s)
     # inactivity certificate: all rows of g strictly satisfied at every stage (x_0 fixed, no u_N)
     nxr = 2 * nx
     G = dX[:-1] @ lqa.C.T + dU @ lqa.D.T + lqa.g_bar
@@ -348,7 +346,47 @@ def riccati_solution(lqa: LQApproximation, x0, N: int, scheme, *, tol: float = 1
            "riccati: an inequality is active (or the model has h); use solver='osqp' or 'clarabel'")
     return OCPSolution(x=dX + lqa.x_bar, u=dU + lqa.u_bar, lam=lam, mu=np.zeros((N + 1, lqa.C.shape[0])),
                        cost=cost, success=ok, status=status, message=msg, solver="riccati",
-                       solve_time=time.perf_counter() - t0, scheme=s)
+                       solve_time=time.perf_counter() - t0, scheme=s, terminal_multiplier=nu_t)
+
+
+def _riccati_trajectory(lqa: LQApproximation, x0: np.ndarray, N: int, s: Scheme) -> tuple:
+    """Schemes (ii), (iii): the trajectory from the stage gains, the adjoints from the Euler–Lagrange equations."""
+    from .riccati import recursion_for
+
+    rr = recursion_for(lqa, N, s)
+    if not rr.strictly_convex:
+        from .convexity import lq_ocp_convexity
+
+        raise SolverError(f"{lq_ocp_convexity(lqa, N, s).describe()}: no Riccati solution", "not convex")
+    nx, nu = lqa.nx, lqa.nu
+    dX, dU = np.zeros((N + 1, nx)), np.zeros((N, nu))
+    dX[0] = x0 - lqa.x_bar
+    for k, (K, kk) in enumerate(rr.gains):
+        dU[k] = K @ dX[k] + kk
+        dX[k + 1] = lqa.A @ dX[k] + lqa.B @ dU[k]
+    PN, pN = lqa.terminal_cost(s)
+    lam = np.zeros((N + 1, nx))
+    lam[N] = PN @ dX[N] + pN
+    for k in range(N - 1, -1, -1):
+        lam[k] = lqa.A.T @ lam[k + 1] + lqa.Q @ dX[k] + lqa.S @ dU[k] + lqa.q
+    return dX, dU, lam, PN, pN
+
+
+def _lq_newton(lqa: LQApproximation, N: int):
+    """Scheme (i): :class:`lqempc.newton.RiccatiNewton` on :func:`lqempc.lq_model`, once per ``(lqa, N)``.  Its recursion carries
+    the multiplier of ``x_N = x̄``, least squares where ``(A, B)`` has uncontrollable modes; one
+    Newton step is exact, and a second evaluation confirms it."""
+    from .cache import cached
+    from .lq import lq_model
+    from .newton import RiccatiNewton
+    from .steady_state import SteadyState
+
+    def build():
+        ss = SteadyState(x=lqa.x_bar, u=lqa.u_bar, lam=lqa.lam_bar, mu=lqa.mu_bar, cost=0.0, success=True,
+                         status="LQ", message="the LQ-OCP's steady state")
+        return RiccatiNewton(lq_model(lqa), N, Scheme.TERMINAL_EQUALITY, ss, max_iter=3)
+
+    return cached(lqa, (N, "i", "newton"), build, "LQNewton")
 
 
 def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, solver: str = "osqp", *,

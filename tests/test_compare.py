@@ -34,8 +34,10 @@ def test_scheme_i_sampled_where_defined(cstr, cstr_ss):
     assert not c.failures and c.excluded["subspace_dim"] == 1 and c.excluded["count"] == 6
     np.testing.assert_allclose(np.abs(c.directions), 2 ** -0.5, atol=1e-12)
     assert np.all(np.isfinite(c.errors["x"]))
-    # the raw λ error is dominated by the non-unique component along [1, 1]
-    assert np.all(c.errors["lam_raw"] > 1e3 * c.errors["lam"])
+    # the raw λ error is dominated by the non-unique component along [1, 1], which does not decay
+    # like r² (the two solutions pick their multipliers independently): modulo V it does
+    assert np.all(c.errors["lam_raw"] > 10 * c.errors["lam"])
+    assert c.order["lam"] > 1.8 and c.order["lam_raw"] < 1.5
 
 
 def test_scheme_i_unreachable_direction_projected(cstr, cstr_ss):

@@ -23,7 +23,7 @@ def _h_model():
                           constraints=lambda x, u: ca.vertcat(x[0] ** 2 + u[1] - 4, x[1] * u[0] - 3))
 
 
-def _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam):
+def _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam, nu_t=None):
     """The same Newton step from the full KKT matrix of the equality-constrained NLP, written out
     here in SX and solved densely (no Riccati, no lqempc graph)."""
     nx, nu = prob.nx, prob.nu
@@ -34,6 +34,9 @@ def _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam):
     if scheme is Scheme.LINEAR_PENALTY:
         J += ca.dot(ss.lam, Xs[N])
     g = ca.vertcat(x0 - Xs[0], *[prob.f(Xs[k], Us[k]) - Xs[k + 1] for k in range(N)])
+    if scheme is Scheme.TERMINAL_EQUALITY:
+        g = ca.vertcat(g, Xs[N] - ss.x)
+        lam = np.vstack([lam, nu_t])
     lg = ca.SX.sym("lg", g.shape[0])
     Lag = J + ca.dot(lg, g)
     F = ca.Function("kkt", [w, lg], [ca.hessian(Lag, w)[0], ca.gradient(J, w), g, ca.jacobian(g, w)])
@@ -41,14 +44,21 @@ def _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam):
     H, gJ, gv, Jg = (np.asarray(v.full()) for v in F(wv, lam.ravel()))
     n, m = wv.size, gv.size
     K = np.block([[H, Jg.T], [Jg, np.zeros((m, m))]])
-    sol = np.linalg.solve(K, -np.concatenate([gJ.ravel(), gv.ravel()]))
+    rhs = -np.concatenate([gJ.ravel(), gv.ravel()])
+    sol = np.linalg.lstsq(K, rhs, rcond=None)[0]  # singular where x_N = x̄ is rank-deficient
     dw, lam_new = sol[:n], sol[n:]
-    return dw[:(N + 1) * nx].reshape(N + 1, nx), dw[(N + 1) * nx:].reshape(N, nu), lam_new.reshape(N + 1, nx)
+    out = [dw[:(N + 1) * nx].reshape(N + 1, nx), dw[(N + 1) * nx:].reshape(N, nu), lam_new[:(N + 1) * nx].reshape(N + 1, nx)]
+    if scheme is Scheme.TERMINAL_EQUALITY:
+        out.append(lam_new[(N + 1) * nx:])
+    return out, K, rhs
 
 
 @pytest.mark.parametrize("model", ["cstr", "chain", "h", "tank3"])
-@pytest.mark.parametrize("scheme", [Scheme.FREE, Scheme.LINEAR_PENALTY])
+@pytest.mark.parametrize("scheme", list(Scheme))
 def test_riccati_step_equals_dense_kkt_solve(model, scheme):
+    """The Riccati step against the dense KKT matrix of the same Newton step.  In scheme (i) the
+    reactor and the chain have uncontrollable modes: the KKT matrix is singular, the primal step is
+    still unique, and the Riccati multipliers must solve the KKT system (any valid multiplier)."""
     prob = {"cstr": lq.models.cstr, "chain": lambda: lq.models.cstr_chain(2), "h": _h_model, "tank3": tank3}[model]()
     ss = lq.solve_steady_state(prob)
     N = 6
@@ -56,14 +66,33 @@ def test_riccati_step_equals_dense_kkt_solve(model, scheme):
     X = ss.x + 0.05 * rng.standard_normal((N + 1, prob.nx)) * np.maximum(np.abs(ss.x), 0.1)
     U = ss.u + 0.05 * rng.standard_normal((N, prob.nu)) * np.maximum(np.abs(ss.u), 0.1)
     lam = ss.lam + 0.1 * rng.standard_normal((N + 1, prob.nx)) * np.maximum(np.abs(ss.lam), 1.0)
+    nu = ss.lam + 0.1 * rng.standard_normal(prob.nx)
     x0 = X[0] + 0.02
+    te = scheme is Scheme.TERMINAL_EQUALITY
+    if te and model in ("cstr", "chain"):
+        # the linearised x_N = x̄ is reachable only from the reachable set: put the iterate's
+        # gaps there (a feasible trajectory of the model through x̂ = x0, ending at x̄)
+        ref = lq.solve_ocp(prob, x0 := ss.x + 0.05 * np.array([1, -1] * (prob.nx // 2)), N, "i", steady_state=ss)
+        assert ref.success
+        X, U = ref.x + 1e-3 * rng.standard_normal(ref.x.shape), ref.u
+        X[-1] = ss.x
     nw = RiccatiNewton(prob, N, scheme, ss)
     F, Jz, G, H, _, _ = nw._evaluate(X, U, lam)
     step = nw._step(x0, X, F.copy(), Jz.copy(), G.copy(), H.copy())
-    assert step is not None
-    ref = _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam)
-    for mine, theirs in zip(step, ref):
-        np.testing.assert_allclose(mine, theirs, rtol=1e-8, atol=1e-9 * max(1.0, np.abs(theirs).max()))
+    assert not isinstance(step, str), step
+    ref, K, rhs = _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam, nu)
+    # with uncontrollable modes the KKT matrix of (i) is singular in exact arithmetic and has a
+    # condition number of about 1e10 here: both solutions solve it to 1e-13, the primal parts agree
+    # to about 1e-7 only
+    loose = te and model in ("cstr", "chain")
+    for mine, theirs in zip(step[:2], ref[:2]):
+        np.testing.assert_allclose(mine, theirs, rtol=1e-8, atol=(1e-6 if loose else 1e-9) * max(1.0, np.abs(theirs).max()))
+    mult = np.concatenate([step[2].ravel()] + ([step[3]] if te else []))
+    sol = np.concatenate([step[0].ravel(), step[1].ravel(), mult])
+    assert np.abs(K @ sol - rhs).max() < 1e-9 * max(1.0, np.abs(rhs).max())
+    if not te or model in ("h", "tank3"):  # unique multipliers
+        np.testing.assert_allclose(mult, np.concatenate([ref[2].ravel()] + ([ref[3]] if te else [])),
+                                   rtol=1e-8, atol=1e-9 * max(1.0, np.abs(mult).max()))
 
 
 @pytest.mark.parametrize("model, x0s", [

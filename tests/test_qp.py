@@ -4,6 +4,7 @@ import pytest
 import lqempc as lq
 from lqempc.qp import LQOCPSolver
 from lqempc.structure import euler_lagrange_residuals, max_residual
+from lqempc.systems import unobservable_subspace
 
 # solver tolerances: lqempc sets OSQP eps_abs = eps_rel = 1e-10 with polishing and
 # Clarabel tol_gap/tol_feas = 1e-10; comparisons below use these bounds
@@ -202,5 +203,25 @@ def test_riccati_fast_path_certifies_inactivity(cstr_lq):
     assert not sol.success and sol.status == "inequality active"
     with pytest.raises(lq.SolverError, match="inequality is active"):
         lq.solve_lq_ocp(cstr_lq, [0.0, 0.0], 10, "iii", solver="riccati", raise_on_failure=True)
-    with pytest.raises(lq.ModelError, match="schemes \\(ii\\) and \\(iii\\)"):
-        lq.solve_lq_ocp(cstr_lq, [0.45, 0.55], 10, "i", solver="riccati")
+
+
+@pytest.mark.parametrize("N", [3, 15, 60])
+def test_riccati_fast_path_of_scheme_i(cstr_lq, N):
+    """Scheme (i) on the reactor's reachable line (x_A + x_B = 1): the primal solution equals the QP
+    solvers', the adjoints equal theirs modulo the unobservable subspace, and they solve the KKT
+    conditions; off the line x_N = x̄ is unreachable and the fast path says so."""
+    x0 = np.array([0.45, 0.55])
+    fast = lq.solve_lq_ocp(cstr_lq, x0, N, "i", solver="riccati")
+    assert fast.success and fast.solver == "riccati", fast.message
+    V = unobservable_subspace(cstr_lq.A, cstr_lq.B)
+    proj = np.eye(2) - V @ V.T
+    for s in SOLVERS:
+        ref = lq.solve_lq_ocp(cstr_lq, x0, N, "i", solver=s)
+        assert ref.success
+        np.testing.assert_allclose(fast.x, ref.x, atol=TOL[s])
+        np.testing.assert_allclose(fast.u, ref.u, atol=TOL[s] * 10)
+        np.testing.assert_allclose((fast.lam - ref.lam) @ proj.T, 0, atol=TOL[s] * 1e3)
+    res = euler_lagrange_residuals(lq.lq_model(cstr_lq), fast, "i", x0, x_bar=cstr_lq.x_bar)
+    assert max_residual(res) < 1e-9
+    off = lq.solve_lq_ocp(cstr_lq, [0.45, 0.5], N, "i", solver="riccati")
+    assert not off.success and off.status == "x_N = x̄ not reachable"
