@@ -34,7 +34,7 @@ def bench_lq(repeats: int) -> None:
     x0 = np.array([0.3, 0.6])
     print("LQ-OCP (scheme iii) against one nonlinear solve (cold start), reactor, x0 = [0.3, 0.6]")
     print(f"{'N':>4} {'solver':>9} {'setup [ms]':>11} {'re-solve [ms]':>14} {'Ipopt [ms]':>11} "
-          f"{'Ipopt/QP':>9} {'SQP [ms]':>9} {'SQP/QP':>7}")
+          f"{'Ipopt/QP':>9} {'default [ms]':>13} {'default/QP':>11}")
     for N in (10, 20, 50, 100):
         nl = lq.OCPSolver(prob, N, "iii", ss, method="ipopt")
         t_nl = _median_time(lambda: nl.solve(x0), repeats)
@@ -47,7 +47,7 @@ def bench_lq(repeats: int) -> None:
             it = iter(xs * 2)
             t_solve = _median_time(lambda: s.solve(next(it)), repeats)
             print(f"{N:>4} {solver:>9} {1e3 * t_setup:>11.2f} {1e3 * t_solve:>14.3f} {1e3 * t_nl:>11.2f} "
-                  f"{t_nl / t_solve:>9.1f} {1e3 * t_sq:>9.2f} {t_sq / t_solve:>7.1f}")
+                  f"{t_nl / t_solve:>9.1f} {1e3 * t_sq:>13.2f} {t_sq / t_solve:>11.1f}")
 
 
 def bench_ocp(repeats: int) -> None:
@@ -73,14 +73,14 @@ def bench_ocp(repeats: int) -> None:
 
 
 def bench_closed_loop(repeats: int) -> None:
-    """Closed-loop step time: default method (rotated SQP) against plain Ipopt with default options."""
+    """Closed-loop step time: default method (Newton–Riccati, then rotated SQP) against plain Ipopt with default options."""
 
     prob = lq.models.cstr()
     ss = lq.solve_steady_state(prob)
     x0 = np.array([0.2, 0.8])
     steps = 40
     print(f"\nClosed loop, reactor, scheme (iii), x0 = {x0.tolist()}, {steps} steps, median step time")
-    print(f"{'N':>4} {'method':>28} {'step [ms]':>10} {'speed-up':>9} {'max |Δu| vs plain':>19}")
+    print(f"{'N':>4} {'method':>32} {'step [ms]':>10} {'speed-up':>9} {'max |Δu| vs plain':>19}")
     for N in (20, 80):
         plain = lq.OCPSolver(prob, N, "iii", ss, method="ipopt",
                              ipopt_options={"tol": 1e-8, "bound_relax_factor": 1e-8, "mu_strategy": "monotone"})
@@ -88,7 +88,8 @@ def bench_closed_loop(repeats: int) -> None:
         runs = {}
         for name, solver, warm in (("plain Ipopt (defaults)", plain, "primal"),
                                    ("lqempc ipopt (tight, warm)", lq.OCPSolver(prob, N, "iii", ss, method="ipopt"), "full"),
-                                   ("lqempc default (SQP)", lq.OCPSolver(prob, N, "iii", ss), "full")):
+                                   ("lqempc default (Newton–Riccati)", lq.OCPSolver(prob, N, "iii", ss), "full"),
+                                   ("lqempc rotated SQP", lq.OCPSolver(prob, N, "iii", ss, newton=False), "full")):
             best = None
             for _ in range(max(1, repeats // 5)):
                 x, guess, us, ts = x0.copy(), None, [], []
@@ -104,7 +105,7 @@ def bench_closed_loop(repeats: int) -> None:
             runs[name] = (best, np.array(us))
         t0, u0 = runs["plain Ipopt (defaults)"]
         for name, (t, u) in runs.items():
-            print(f"{N:>4} {name:>28} {1e3 * t:>10.3f} {t0 / t:>9.1f} {np.abs(u - u0).max():>19.2e}")
+            print(f"{N:>4} {name:>32} {1e3 * t:>10.3f} {t0 / t:>9.1f} {np.abs(u - u0).max():>19.2e}")
 
 
 def bench_sweep(repeats: int) -> None:

@@ -53,12 +53,17 @@ def _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam, nu_t=None):
     return out, K, rhs
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
 @pytest.mark.parametrize("model", ["cstr", "chain", "h", "tank3"])
 @pytest.mark.parametrize("scheme", list(Scheme))
-def test_riccati_step_equals_dense_kkt_solve(model, scheme):
+def test_riccati_step_equals_dense_kkt_solve(model, scheme, compiled, monkeypatch):
     """The Riccati step against the dense KKT matrix of the same Newton step.  In scheme (i) the
     reactor and the chain have uncontrollable modes: the KKT matrix is singular, the primal step is
-    still unique, and the Riccati multipliers must solve the KKT system (any valid multiplier)."""
+    still unique, and the Riccati multipliers must solve the KKT system (any valid multiplier).
+    Both forms of the backward recursion: compiled (small stages) and numpy (large ones)."""
+    import lqempc.newton
+
+    monkeypatch.setattr(lqempc.newton, "COMPILED_MAX", 10 ** 6 if compiled else 0)
     prob = {"cstr": lq.models.cstr, "chain": lambda: lq.models.cstr_chain(2), "h": _h_model, "tank3": tank3}[model]()
     ss = lq.solve_steady_state(prob)
     N = 6
