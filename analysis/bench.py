@@ -218,8 +218,6 @@ def _timed(fn):
 
 def bench_scale(repeats: int) -> None:
     """The reactor chain (``models.cstr_chain``): how costs grow with nx and N, beside plain CasADi/Ipopt."""
-    import casadi as ca
-
     from lqempc.dissipativity import quadratic_storage
     from lqempc.qp import lq_feedback
 

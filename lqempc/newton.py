@@ -223,7 +223,7 @@ class RiccatiNewton:
             small = m + nu <= COMPILED_MAX and nu <= 3  # ca.solve on an SX Q^uu is explicit: small nu only
             self._compiled = self._compile_backward(m, nu) if small else False
         if self._compiled is not False:
-            buf, trigger, (Pa, Ka, Quu) = self._compiled
+            _, buf, trigger, (Pa, Ka, Quu) = self._compiled
             # column-major inputs: the blocks of a horzcat are C-ordered (N, cols, rows) arrays
             ins = [np.ascontiguousarray(PN), np.ascontiguousarray(Jt[::-1].transpose(0, 2, 1)),
                    np.ascontiguousarray(Ht[::-1])]
@@ -280,8 +280,7 @@ class RiccatiNewton:
         buf, trigger = F.buffer()
         for j, a in enumerate(outs):
             buf.set_res(j, memoryview(a))
-        self._keep = F  # the buffer refers to it
-        return buf, trigger, outs
+        return F, buf, trigger, outs  # F kept alive with its buffer
 
     def _feasible(self, X, U, uN, h) -> bool:
         prob, N = self.prob, self.N

@@ -571,7 +571,7 @@ class OCPSolver:
             return None, dt
         prob, N = self.prob, self.N
         msg = f"newton-riccati: converged after {r.iterations} iterations, no inequality active"
-        mu = np.zeros((N + 1, 2 * prob.nx + 2 * prob.nu + prob.nh))
+        mu = np.zeros((N + 1, prob.ng))
         return OCPSolution(
             x=r.X.copy(), u=r.U.copy(), lam=r.lam.copy(), mu=mu, cost=r.cost, success=True, status=r.status,
             message=msg, solver="newton-riccati", solve_time=dt, scheme=self.scheme, terminal_multiplier=r.nu,

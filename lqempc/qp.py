@@ -314,7 +314,7 @@ def riccati_solution(lqa: LQApproximation, x0, N: int, scheme, *, tol: float = 1
     if x0.shape != (lqa.nx,) or not np.all(np.isfinite(x0)):
         raise ModelError(f"x0 must be a finite vector of length {lqa.nx}, got {x0!r}")
     t0 = time.perf_counter()
-    nx, nu = lqa.nx, lqa.nu
+    nx = lqa.nx
     nu_t = None
     if s is Scheme.TERMINAL_EQUALITY:
         r = _lq_newton(lqa, N).solve(x0, np.tile(lqa.x_bar, (N + 1, 1)), np.tile(lqa.u_bar, (N, 1)), None)
