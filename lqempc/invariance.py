@@ -96,7 +96,7 @@ class InvarianceResult:
 
 
 def adjoint_invariance(prob: EconomicOCP, N: int, steady_state: Optional[SteadyState] = None, *,
-                       tol: float = 1e-6) -> dict:
+                       tol: float = 1e-6, method: str = "sqp") -> dict:
     r"""Solve schemes (i)–(iii) from ``x̂ = x̄`` and compare with the LQ prediction.
 
     Parameters
@@ -107,6 +107,11 @@ def adjoint_invariance(prob: EconomicOCP, N: int, steady_state: Optional[SteadyS
     tol : float
         Relative tolerance: invariant when ``|u_0 - ū| <= tol (1 + |ū|)``;
         the LQ prediction uses ``tol (1 + |λ̄|)`` on the observable mismatch.
+    method : {"sqp", "ipopt"}
+        The :class:`OCPSolver` method.  Where scheme (i)'s adjoint is unique
+        only modulo the unobservable subspace, the raw ``λ_0`` is the
+        solver's choice: the default (Newton–Riccati from ``λ̄``) returns
+        ``λ̄``, Ipopt another representative; the canonical one is the same.
 
     Returns
     -------
@@ -149,7 +154,7 @@ def adjoint_invariance(prob: EconomicOCP, N: int, steady_state: Optional[SteadyS
     storage = storage_for(lqa, psd=True)
     out = {}
     for s in Scheme:
-        sol = ocp_solver(prob, N, s, ss, storage=storage).solve(ss.x)
+        sol = ocp_solver(prob, N, s, ss, storage=storage, method=method).solve(ss.x)
         lam_can = canonical_adjoint(sol.lam, V, ss.lam) if s is Scheme.TERMINAL_EQUALITY else sol.lam.copy()
         u0, lam0 = sol.u[0].copy(), sol.lam[0].copy()
         u0_err = float(np.max(np.abs(u0 - ss.u)))

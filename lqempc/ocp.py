@@ -278,9 +278,7 @@ class OCPSolver:
         self._sqp_failures = 0  # consecutive; after MAX_SQP_FAILURES the solver uses Ipopt only
         self._sqp_options = sqp_options or {}
         self._newton = None
-        if method == "sqp" and newton and not te:
-            # not in scheme (i): where (A, B) has uncontrollable modes (the reactor) x_N = x̄ is
-            # rank-deficient, the multipliers are not unique, and Newton's KKT matrix is singular
+        if method == "sqp" and newton:
             self._newton = RiccatiNewton(prob, N, self.scheme, ss, tol=1e-9)
         if method == "sqp":
             from .dissipativity import storage_for

@@ -195,9 +195,14 @@ def test_adjoint_invariance_reactor(cstr, cstr_ss):
     assert iii.invariant and iii.u0_error < 1e-8 and iii.lam0_error < 1e-6
     assert ii.invariant is False and ii.u0_error > 0.1 and ii.predicted_invariant is False
     assert i.invariant and i.predicted_invariant
-    # scheme (i): λ_0 - λ̄ is large but lies in the unobservable direction [1, 1]
-    assert i.lam0_error > 1.0 and i.lam0_error_observable < 1e-6
     assert all(r.agrees for r in inv.values())
+    # scheme (i): λ is unique only modulo the unobservable direction [1, 1], and solvers pick
+    # different representatives: the default (Newton from λ̄) λ̄ itself, Ipopt one far from it;
+    # both differ from λ̄ only inside V, and their canonical representatives agree
+    ip = lq.adjoint_invariance(cstr, 10, steady_state=cstr_ss, method="ipopt")[lq.Scheme.TERMINAL_EQUALITY]
+    assert i.lam0_error < 1e-6 and ip.lam0_error > 1.0
+    assert i.lam0_error_observable < 1e-6 and ip.lam0_error_observable < 1e-6
+    np.testing.assert_allclose(ip.lam_canonical, i.lam_canonical, atol=1e-6)
 
 
 def test_adjoint_invariance_controllable_model(lqex, lqex_ss):
