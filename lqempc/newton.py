@@ -32,7 +32,7 @@ from .steady_state import SteadyState
 __all__ = ["NewtonResult", "RiccatiNewton"]
 
 #: stages with ``dim x̂ + nu`` up to this run the backward recursion compiled (RiccatiNewton._compile_backward)
-COMPILED_MAX = 24
+COMPILED_MAX = 8  # measured: compiled wins at 4 and 6 (nx = 2, 4), numpy from 10 on
 
 
 @dataclass(frozen=True)
@@ -264,10 +264,12 @@ class RiccatiNewton:
         """The backward recursion as one CasADi function (a ``mapaccum`` of the SX stage).
 
         For small stages the interpreted loop spends its time in numpy's call
-        overhead (about 20 µs a stage at nx = 2, three times the rotated SQP's
-        whole step); compiled into CasADi's virtual machine the recursion
-        costs about a microsecond a stage.  Larger stages stay with numpy's
-        BLAS products.
+        overhead (about 20 µs a stage at nx = 2); compiled into CasADi's
+        virtual machine the recursion costs a few microseconds a stage.  The
+        virtual machine's scalar operations grow like ``(m + nu)^3``, so from
+        ``m + nu = 10`` on numpy's BLAS products are faster (at 18, scheme (i)
+        with nx = 8, the compiled recursion took 8 ms a step at N = 200, and
+        ``check_assumptions(N=200)`` 11.6 s against 4.1–4.7 s with numpy).
         """
         P, J, H = ca.SX.sym("P", m, m), ca.SX.sym("J", m, m + nu), ca.SX.sym("H", m + nu, m + nu)
         M = H + ca.mtimes([J.T, P, J])

@@ -166,10 +166,10 @@ class OCPSolver:
     steady_state : SteadyState, optional
         Supplies ``x̄`` (scheme i) and ``λ̄`` (scheme iii); solved if omitted.
     method : {"sqp", "ipopt"}
-        ``"sqp"`` (default): for schemes (ii) and (iii) first the
-        Newton–Riccati path (Notes), then CasADi's ``sqpmethod`` with the
-        ``qrqp`` QP solver on the *rotated* OCP (Notes), then Ipopt, each
-        taking over when the one before fails; ``"ipopt"``: Ipopt only.
+        ``"sqp"`` (default): first the Newton–Riccati path (Notes), then
+        CasADi's ``sqpmethod`` with the ``qrqp`` QP solver on the *rotated*
+        OCP (Notes), then Ipopt, each taking over when the one before fails;
+        ``"ipopt"``: Ipopt only.
     ipopt_options : dict, optional
         Extra Ipopt options (merged over lqempc's defaults).
     sqp_options : dict, optional
@@ -209,7 +209,7 @@ class OCPSolver:
     and :math:`\nu` are unchanged.  When no storage convexifies the LQ
     problem, ``"sqp"`` uses Ipopt.
 
-    **Newton–Riccati path (method "sqp", schemes ii and iii).**  Near the
+    **Newton–Riccati path (method "sqp").**  Near the
     turnpike no inequality is active, and :class:`lqempc.newton.RiccatiNewton`
     takes full Newton steps on the KKT conditions of the *unrotated* OCP
     without its inequalities, each one time-varying Riccati recursion in
@@ -217,7 +217,10 @@ class OCPSolver:
     which the recursion checks.  A converged point that satisfies every
     inequality is returned (``solver="newton-riccati"``, :math:`\mu = 0`);
     otherwise the rotated SQP, built on first need, solves the OCP from the
-    same guess.
+    same guess.  In scheme (i) the recursion carries the multiplier of
+    :math:`x_N = \bar x`; where that constraint is rank-deficient (the
+    reactor) the adjoints are unique only modulo the unobservable subspace,
+    and the iterates keep the representative they start from.
 
     Examples
     --------
