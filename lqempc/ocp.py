@@ -551,9 +551,7 @@ class OCPSolver:
             return self._solution(res, self._ipopt.stats(), dt, raise_on_failure, "ipopt", None, note)
         if self._sqp is not None:
             note = f"sqpmethod failed {MAX_SQP_FAILURES} times in a row; using Ipopt"
-            self._build_ipopt()
-        elif self._ipopt is None:
-            self._build_ipopt()
+        self._build_ipopt()  # once: built on first need
         t0 = time.perf_counter()
         res = self._ipopt(**dict(args, x0=w0))
         dt += time.perf_counter() - t0
