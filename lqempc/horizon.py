@@ -16,7 +16,7 @@ from .problem import EconomicOCP, check_horizon, check_state
 from .results import Result
 from .steady_state import SteadyState, default_steady_state
 
-__all__ = ["MinTimeSolver", "min_time_horizon", "min_time_map", "min_time_solver", "MinTimeResult", "DEFAULT_TOL"]
+__all__ = ["MinTimeSolver", "min_time_horizon", "min_time_map", "min_time_maps", "phase1_nlp", "min_time_solver", "MinTimeResult", "DEFAULT_TOL"]
 
 #: default reachability tolerance on |x_N - x̄|_∞
 DEFAULT_TOL = 1e-6
@@ -116,32 +116,8 @@ class MinTimeSolver:
         """The phase-1 NLP of horizon ``N``, built once per solver object (:mod:`lqempc.cache`)."""
         from .cache import cached, make_key
 
-        return cached(self, make_key("MinTimeNLP", N=N), lambda: self._build(N), "MinTimeNLP")
-
-    def _build(self, N: int):
-        prob, ss = self.prob, self.ss
-        nx, nu, nh = prob.nx, prob.nu, prob.nh
-        X = ca.SX.sym("X", nx, N + 1)
-        U = ca.SX.sym("U", nu, N)
-        t = ca.SX.sym("t")
-        xhat = ca.SX.sym("xhat", nx)
-        g = [xhat - X[:, 0]]
-        for k in range(N):
-            g.append(prob.f(X[:, k], U[:, k]) - X[:, k + 1])
-        hs = [prob.h(X[:, k], U[:, k]) for k in range(N)]
-        e = X[:, N] - ss.x
-        g += [e - t, -e - t] + hs
-        w = ca.vertcat(ca.vec(X), ca.vec(U), t)
-        nlp = {"x": w, "p": xhat, "f": t, "g": ca.vertcat(*g)}
-        S = ca.nlpsol(f"mintime_{N}", "ipopt", nlp, {"ipopt": self._opts, "print_time": False,
-                                                      "error_on_fail": False})
-        n_eq = nx * (N + 1)
-        lbg = np.concatenate([np.zeros(n_eq), np.full(2 * nx + N * nh, -np.inf)])
-        ubg = np.zeros(n_eq + 2 * nx + N * nh)
-        inf = np.full(nx, np.inf)
-        lbx = np.concatenate([np.concatenate([-inf] + [prob.x_lb] * N), np.tile(prob.u_lb, N), [0.0]])
-        ubx = np.concatenate([np.concatenate([inf] + [prob.x_ub] * N), np.tile(prob.u_ub, N), [np.inf]])
-        return S, lbx, ubx, lbg, ubg
+        return cached(self, make_key("MinTimeNLP", N=N), lambda: phase1_nlp(self.prob, self.ss.x, N, self._opts),
+                      "MinTimeNLP")
 
     def distance(self, x0: np.ndarray, N: int) -> tuple[float, str]:
         """``d(N)`` from ``x0`` and Ipopt's status (``inf`` when the solve fails)."""
@@ -165,29 +141,70 @@ class MinTimeSolver:
 
     def min_time(self, x0, N_max: int = 30, tol: float = DEFAULT_TOL) -> MinTimeResult:
         """Smallest ``N <= N_max`` with ``d(N) <= tol`` by bisection (see class Notes)."""
+        return self.min_times(x0, N_max, (tol,))[0]
+
+    def min_times(self, x0, N_max: int = 30, tols=(DEFAULT_TOL,)) -> list[MinTimeResult]:
+        """:meth:`min_time` for several tolerances, sharing the distances ``d(N)`` (they do not depend on ``tol``).
+
+        From a state off the reachable set one phase-1 solve at ``N_max``
+        answers every tolerance below ``d(N_max)``; the bisections of the
+        others reuse every ``d(N)`` already computed.
+        """
         x0 = check_state(self.prob, x0)
         N_max = check_horizon(N_max, "N_max")
-        if not (tol > 0 and np.isfinite(tol)):
-            raise ModelError(f"tol must be a positive number, got {tol!r}")
+        for tol in tols:
+            if not (tol > 0 and np.isfinite(tol)):
+                raise ModelError(f"tol must be a positive number, got {tol!r}")
         dist, stat = {}, {}
+        return [_bisect(lambda N: self.distance(x0, N), float(np.max(np.abs(x0 - self.ss.x))), N_max, tol,
+                        dist, stat) for tol in tols]
 
-        def reach(N):
-            if N not in dist:
-                dist[N], stat[N] = self.distance(x0, N)
-            return dist[N] <= tol
 
-        if np.max(np.abs(x0 - self.ss.x)) <= tol:
-            return MinTimeResult(0, {0: float(np.max(np.abs(x0 - self.ss.x)))}, tol, {})
-        if not reach(N_max):
-            return MinTimeResult(None, dist, tol, stat)
-        lo, hi = 0, N_max  # invariant: not reachable at lo (or lo = 0), reachable at hi
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if reach(mid):
-                hi = mid
-            else:
-                lo = mid
-        return MinTimeResult(hi, dist, tol, stat)
+def _bisect(distance, d0: float, N_max: int, tol: float, dist: dict, stat: dict) -> MinTimeResult:
+    """Bisection over ``N`` for ``d(N) <= tol``, filling (and reusing) ``dist`` and ``stat``."""
+
+    def reach(N):
+        if N not in dist:
+            dist[N], stat[N] = distance(N)
+        return dist[N] <= tol
+
+    if d0 <= tol:
+        return MinTimeResult(0, {0: d0}, tol, {})
+    if not reach(N_max):
+        return MinTimeResult(None, dict(dist), tol, dict(stat))
+    lo, hi = 0, N_max  # invariant: not reachable at lo (or lo = 0), reachable at hi
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if reach(mid):
+            hi = mid
+        else:
+            lo = mid
+    return MinTimeResult(hi, dict(dist), tol, dict(stat))
+
+
+def phase1_nlp(prob: EconomicOCP, x_bar: np.ndarray, N: int, ipopt: dict) -> tuple:
+    """The phase-1 NLP of :class:`MinTimeSolver` for horizon ``N``: the Ipopt solver and its bounds."""
+    nx, nh = prob.nx, prob.nh
+    X = ca.SX.sym("X", nx, N + 1)
+    U = ca.SX.sym("U", prob.nu, N)
+    t = ca.SX.sym("t")
+    xhat = ca.SX.sym("xhat", nx)
+    g = [xhat - X[:, 0]]
+    for k in range(N):
+        g.append(prob.f(X[:, k], U[:, k]) - X[:, k + 1])
+    hs = [prob.h(X[:, k], U[:, k]) for k in range(N)]
+    e = X[:, N] - x_bar
+    g += [e - t, -e - t] + hs
+    w = ca.vertcat(ca.vec(X), ca.vec(U), t)
+    nlp = {"x": w, "p": xhat, "f": t, "g": ca.vertcat(*g)}
+    S = ca.nlpsol(f"mintime_{N}", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, "error_on_fail": False})
+    n_eq = nx * (N + 1)
+    lbg = np.concatenate([np.zeros(n_eq), np.full(2 * nx + N * nh, -np.inf)])
+    ubg = np.zeros(n_eq + 2 * nx + N * nh)
+    inf = np.full(nx, np.inf)
+    lbx = np.concatenate([np.concatenate([-inf] + [prob.x_lb] * N), np.tile(prob.u_lb, N), [0.0]])
+    ubx = np.concatenate([np.concatenate([inf] + [prob.x_ub] * N), np.tile(prob.u_ub, N), [np.inf]])
+    return S, lbx, ubx, lbg, ubg
 
 
 @keyword_only("steady_state")
@@ -266,7 +283,7 @@ def _min_time_task(payload: dict) -> list:
     prob = worker_model(payload["model"], key)
     S = cached_by_value(make_key("MinTimeSolver", model=key, steady_state=ss, options=opts),
                         lambda: MinTimeSolver(prob, steady_state=ss, options=opts), "MinTimeSolver")
-    return [(i, S.min_time(x, payload["N_max"], payload["tol"])) for i, x in payload["states"]]
+    return [(i, S.min_times(x, payload["N_max"], payload["tols"])) for i, x in payload["states"]]
 
 
 @keyword_only("steady_state")
@@ -289,22 +306,53 @@ def min_time_map(prob: EconomicOCP, states, N_max: int = 30, *, steady_state: Op
     >>> [r.N for r in res]                  # the second state is off the reachable line
     [6, None]
     """
+    return min_time_maps(prob, states, N_max, (tol,), steady_state=steady_state, options=options,
+                         executor=executor, serial=serial, quiet=quiet, chunk=chunk)[float(tol)]
+
+
+@keyword_only("steady_state")
+def min_time_maps(prob: EconomicOCP, states, N_max: int = 30, tols=(DEFAULT_TOL,), *,
+                  steady_state: Optional[SteadyState] = None, options: Optional[MinTimeOptions] = None,
+                  executor=None, serial: bool = False, quiet: bool = True, chunk: int = 8) -> dict:
+    r""":func:`min_time_map` for several tolerances at once, each state's distances shared between them.
+
+    Returns
+    -------
+    dict
+        ``{tol: list of MinTimeResult}``, each list in the order of ``states``.
+
+    Notes
+    -----
+    The distances :math:`d(N)` do not depend on the tolerance, so each state
+    is one sequence of phase-1 solves (:meth:`MinTimeSolver.min_times`): from
+    a state off the reachable set, the single solve at ``N_max`` decides every
+    tolerance below :math:`d(N_\mathrm{max})`.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> maps = lq.min_time_maps(lq.models.cstr(), [[1.0, 0.0]], 10, (1e-6, 0.05), serial=True)
+    >>> maps[1e-6][0].N, maps[0.05][0].N
+    (6, 5)
+    """
     from .parallel import model_payload, run_tasks
 
     X = np.atleast_2d(np.asarray(states, float))
     for x in X:
         check_state(prob, x, "initial state")
+    tols = tuple(float(t) for t in tols)
     ss = steady_state if steady_state is not None else default_steady_state(prob)
     b, key = model_payload(prob)
     items = list(enumerate(X))
     opts = options if options is not None else MinTimeOptions()
     payloads = [{"model": b, "model_key": key, "steady_state": ss, "options": opts, "N_max": int(N_max),
-                 "tol": float(tol), "states": items[j:j + chunk]} for j in range(0, len(items), chunk)]
-    out: list = [None] * len(X)
+                 "tols": tols, "states": items[j:j + chunk]} for j in range(0, len(items), chunk)]
+    out: dict = {t: [None] * len(X) for t in tols}
 
     def record(res: list) -> None:
-        for i, r in res:
-            out[i] = r
+        for i, rs in res:
+            for t, r in zip(tols, rs):
+                out[t][i] = r
 
     run_tasks(_min_time_task, payloads, record, executor=executor, serial=serial, desc="min-time (i)",
               quiet=quiet, weight=lambda p: len(p["states"]))

@@ -8,17 +8,14 @@ declines or fails is recorded in the solution's ``attempts``.
 
 from __future__ import annotations
 
-from collections import deque
-
 from typing import Optional
 
-import casadi as ca
 import numpy as np
 
 from ._compat import keyword_only, warn_renamed
-from .backends import Guess, IpoptBackend, NewtonBackend, SQPBackend
-from .fatrop import FatropBackend
-from .exceptions import ModelError, SolverError
+from .backends import Guess, NewtonBackend
+from .chain import ColdRetry, build_chain, failed, finished, guess_from, polish
+from .exceptions import ModelError
 from .nlp import OCPNLP
 from .options import OCPOptions
 from .problem import EconomicOCP, as_scheme, check_horizon, check_state
@@ -135,7 +132,7 @@ class OCPSolver:
                  options: Optional[OCPOptions] = None, method: Optional[str] = None, terminal=None, **legacy):
         if not isinstance(prob, EconomicOCP):
             raise ModelError(f"prob must be an EconomicOCP, got {type(prob).__name__}")
-        self.options = opts = ocp_options(options, method, **legacy)
+        self.options = ocp_options(options, method, **legacy)
         self.prob = prob
         self.N = check_horizon(N)
         self.scheme = as_scheme(scheme)
@@ -144,10 +141,8 @@ class OCPSolver:
             raise ModelError(f"the steady state of {prob.name} is a failed solve ({ss.status})")
         self.steady_state, self.terminal = ss, terminal
         self.nlp = OCPNLP(prob, self.N, self.scheme, terminal if terminal is not None else ss)
-        self.notes: list[str] = []
-        self.backends = self._chain(opts)
-        self._retries = deque(maxlen=8)   # (time, success) of the last Newton–Riccati retries from the steady state
-        self._fallback = deque(maxlen=8)  # times of the backends that solved after Newton declined
+        self.backends, self.notes = build_chain(self.nlp, self.options, ss, terminal)
+        self.cold_retry = ColdRetry(enabled=terminal is None)
 
     @property
     def method(self) -> str:
@@ -157,61 +152,9 @@ class OCPSolver:
     def layout(self):
         return self.nlp.layout
 
-    def _chain(self, opts: OCPOptions) -> list:
-        """The backends to try, in order (:class:`OCPSolver` Notes)."""
-        nlp, chain = self.nlp, []
-        ipopt = IpoptBackend(nlp, opts.ipopt)
-        fatrop = [FatropBackend(nlp, opts.fatrop)] if ca.has_nlpsol("fatrop") else []
-        if opts.method == "fatrop":
-            return fatrop + [ipopt]
-        if opts.method == "ipopt":
-            return [ipopt]
-        if opts.newton:
-            chain.append(NewtonBackend(nlp))
-        sqp = self._sqp_backend(opts)
-        if sqp is not None:
-            chain.append(sqp)
-        return chain + [ipopt]  # FATROP only when asked for: it can loop for ever (lqempc.fatrop)
-
-    def _sqp_backend(self, opts: OCPOptions) -> Optional[SQPBackend]:
-        from .dissipativity import storage_for
-        from .lq import linearize
-
-        nlp, prob, N = self.nlp, self.prob, self.N
-        if self.terminal is not None:
-            self.notes.append("no SQP: its storage rotates about the steady state, not about the orbit")
-            return None
-        if nlp.layout.terminal_equality and nlp.n_equalities > nlp.layout.nw:
-            # more equations than unknowns: the SQP failed in every case tried (the reactor at N = 1,
-            # even from x̂ = x̄; chains of 16 and 32 tanks), and its infeasible QPs took 83 s (nx = 32)
-            # and 759 s (nx = 64, N = 20) to fail; Ipopt refuses such an NLP at once
-            self.notes.append(f"no SQP: x_N = x̄ leaves {nlp.n_equalities} equality constraints for "
-                              f"{nlp.layout.nw} unknowns (N·nu = {N * prob.nu} < nx = {prob.nx})")
-            return None
-        st = opts.storage if opts.storage is not None else storage_for(linearize(prob, self.steady_state),
-                                                                       psd=True)
-        if not st.convexifies:
-            self.notes.append(f"no SQP: no convexifying storage (SDP {st.status}, margin {st.margin:.3g})")
-            return None
-        return SQPBackend(nlp, st.P, opts.sqp)
-
     def initial_guess(self, x0: np.ndarray) -> np.ndarray:
         """Default guess: ``x_0 = x̂``, the steady state elsewhere."""
         return self.nlp.initial_guess(x0)
-
-    def _guess(self, x0: np.ndarray, warm_start) -> Guess:
-        L = self.layout
-        if warm_start is None:
-            return Guess(self.initial_guess(x0))
-        if isinstance(warm_start, OCPSolution):
-            w = L.pack(warm_start.x, warm_start.u, warm_start.u_terminal)
-            if warm_start.lam.shape == (self.N + 1, self.prob.nx) and np.all(np.isfinite(warm_start.lam)):
-                return Guess(w, warm_start.lam, warm_start.mu, warm_start.terminal_multiplier)
-            return Guess(w)
-        w = np.asarray(warm_start, float).reshape(-1)
-        if w.size != L.nw:
-            raise ModelError(f"warm_start must have {L.nw} entries, got {w.size}")
-        return Guess(w)
 
     def solve(self, x0, *, warm_start: "OCPSolution | np.ndarray | None" = None,
               raise_on_failure: bool = False) -> OCPSolution:
@@ -228,7 +171,7 @@ class OCPSolver:
             Raise :class:`SolverError` instead of returning ``success=False``.
         """
         x0 = check_state(self.prob, x0)
-        guess = self._guess(x0, warm_start)
+        guess = guess_from(self.nlp, x0, warm_start)
         attempts, last, total = [], None, 0.0
         for backend in self.backends:
             if not backend.usable:
@@ -236,23 +179,22 @@ class OCPSolver:
                                         f"failed {getattr(backend, 'failures', 0)} times in a row"))
                 continue
             sol, att = self._attempt(backend, x0, guess)
-            if (sol is None or not sol.success) and self._cold_retry(backend, warm_start):
+            if not _ok(sol) and self.cold_retry.wanted(backend, warm_start):
                 attempts.append(att)  # the warm start declined: once more from the steady state
                 total += att.time
                 sol, att = self._attempt(backend, x0, Guess(self.initial_guess(x0)))
-                self._retries.append((att.time, sol is not None and sol.success))
-                att = Attempt(att.solver, att.status, ("from the steady state: " + att.reason).rstrip(": "), att.time)
-            elif self._retries and not isinstance(backend, NewtonBackend) and sol is not None and sol.success:
-                self._fallback.append(att.time)
+                att = self.cold_retry.record_retry(att, _ok(sol))
+            else:
+                self.cold_retry.record_fallback(backend, att, _ok(sol))
             total += att.time
-            if sol is not None and sol.success:
+            if _ok(sol):
                 if not isinstance(backend, NewtonBackend):
-                    sol, dt = self._polish(x0, sol)
+                    sol, dt = polish(self.backends, self.layout, x0, sol)
                     total += dt
-                return self._finish(sol, attempts, total)
+                return finished(sol, self.notes, attempts, total)
             attempts.append(att)
             last = sol if sol is not None else last
-        return self._failure(x0, guess, last, attempts, total, raise_on_failure)
+        return failed(self.nlp, guess, last, self.notes, attempts, total, raise_on_failure)
 
     @staticmethod
     def _attempt(backend, x0: np.ndarray, guess: Guess):
@@ -261,84 +203,9 @@ class OCPSolver:
         except Exception as exc:  # a fast path may decline, never crash: the next one takes over
             return None, Attempt(backend.name, Status.FAILED, f"{type(exc).__name__}: {exc}".splitlines()[0])
 
-    def _cold_retry(self, backend, warm_start) -> bool:
-        """Newton–Riccati declined from a warm start: try it from the steady state before the slower backends.
 
-        A shifted closed-loop guess can sit where the reduced Hessian is
-        indefinite although the solution's is not (van de Vusse, its input
-        bound active: every warm step declined and fell to Ipopt, at 2–3× the
-        cost of Newton from the steady state, which found the same solution to
-        1e-8).  Not along an orbit, where the steady state is no guess.  Kept
-        only while it pays: over the last retries, the share that succeeded
-        times the median time of the backend that solved instead must exceed
-        the retries' mean time (on the jacketed CSTR a retry that succeeds
-        takes 35 ms, Ipopt 20 ms, so it stops).
-        """
-        if not (isinstance(backend, NewtonBackend) and warm_start is not None and self.terminal is None):
-            return False
-        recent, fallback = list(self._retries), list(self._fallback)
-        if len(recent) < 2 or not fallback:
-            return True  # too little seen to judge: try
-        # retry while it pays: expected saving p·t_fallback against the retry's own mean time
-        p = sum(ok for _, ok in recent) / len(recent)
-        return p * float(np.median(fallback)) > float(np.mean([t for t, _ in recent]))
-
-    def _polish(self, x0: np.ndarray, sol: OCPSolution) -> tuple[OCPSolution, float]:
-        """Newton–Riccati steps from a solution of the SQP or Ipopt, on its active set.
-
-        An interior-point solution stops about ``√tol`` inside weakly active
-        rows, and at nearly dependent ones its accuracy is that of its
-        barrier; one or two Newton steps on the KKT conditions of its active
-        set reach round-off.  The polished point replaces the solver's only if
-        it is a certified KKT point (as every Newton result) no costlier than it.
-        """
-        newton = next((b for b in self.backends if isinstance(b, NewtonBackend)), None)
-        if newton is None:
-            return sol, 0.0
-        try:
-            pol, att = newton.solve(x0, Guess(self.layout.pack(sol.x, sol.u, sol.u_terminal), sol.lam, sol.mu,
-                                              sol.terminal_multiplier))
-        except Exception:  # the polish is an optimisation: the solver's point stands
-            return sol, 0.0
-        from dataclasses import replace
-
-        tol = 1e-9 * max(1.0, abs(sol.cost))
-        if pol is None or not pol.success or not pol.cost <= sol.cost + tol:
-            return sol, att.time
-        return replace(pol, solver=sol.solver, iterations=sol.iterations,
-                       message=f"{sol.message}, polished by newton-riccati ({pol.iterations} steps)"), att.time
-
-    def _note(self, attempts: list) -> str:
-        parts = list(self.notes) + [f"{a.solver} {a.status}" + (f" ({a.reason})" if a.reason else "")
-                                    for a in attempts]
-        return "; ".join(parts)
-
-    def _finish(self, sol: OCPSolution, attempts: list, total: float) -> OCPSolution:
-        from dataclasses import replace
-
-        note = self._note(attempts)
-        msg = sol.message + (f" (before: {note})" if note else "")
-        return replace(sol, message=msg, solve_time=total, attempts=tuple(attempts))
-
-    def _failure(self, x0, guess: Guess, last: Optional[OCPSolution], attempts: list, total: float,
-                 raise_on_failure: bool) -> OCPSolution:
-        from dataclasses import replace
-
-        note = self._note(attempts)
-        if last is None:  # nothing returned a point: report the guess, with every reason
-            X, U, uN = self.layout.unpack(guess.w)
-            nan = lambda shape: np.full(shape, np.nan)
-            last = OCPSolution(x=X.copy(), u=U.copy(), lam=nan((self.N + 1, self.prob.nx)),
-                               mu=nan((self.N + 1, self.prob.ng)), cost=float("nan"), success=False,
-                               status=attempts[-1].status if attempts else Status.FAILED,
-                               message="every method failed", solver=attempts[-1].solver if attempts else "",
-                               solve_time=total, scheme=self.scheme, u_terminal=uN)
-        msg = f"{last.message} ({note})" if note else last.message
-        sol = replace(last, message=msg, solve_time=total, attempts=tuple(attempts), success=False)
-        if raise_on_failure:
-            raise SolverError(f"OCP (N={self.N}, scheme {self.scheme.value}) of {self.prob.name}: {msg}",
-                              sol.status)
-        return sol
+def _ok(sol: Optional[OCPSolution]) -> bool:
+    return sol is not None and sol.success
 
 
 @keyword_only("steady_state")

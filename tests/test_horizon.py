@@ -48,3 +48,37 @@ def test_bisection_agrees_with_linear_scan(cstr, cstr_ss):
 def test_bad_tolerance(cstr, cstr_ss):
     with pytest.raises(lq.ModelError, match="tol must be a positive number"):
         lq.min_time_horizon(cstr, [0.3, 0.7], 10, cstr_ss, tol=0.0)
+
+
+def test_several_tolerances_share_their_distances():
+    """min_times / min_time_maps give each tolerance the N of a separate bisection, with fewer phase-1 solves."""
+    prob = lq.models.cstr()
+    ss = lq.solve_steady_state(prob)
+    tols = (1e-6, 1e-4, 0.05, 0.2)
+    states = [[1.0, 0.0], [0.3, 0.6], [0.8, 0.2]]
+    shared_solves = separate_solves = 0
+    for x0 in states:
+        alone = [lq.MinTimeSolver(prob, steady_state=ss).min_time(x0, 10, t) for t in tols]
+        together = lq.MinTimeSolver(prob, steady_state=ss).min_times(x0, 10, tols)
+        assert [r.N for r in together] == [r.N for r in alone]
+        for a, b in zip(alone, together):
+            for N, d in a.distances.items():
+                assert b.distances[N] == pytest.approx(d, abs=1e-9)
+        separate_solves += sum(len(r.distances) for r in alone if r.N != 0)
+        shared_solves += max(len(r.distances) for r in together)
+    assert shared_solves < separate_solves
+    maps = lq.min_time_maps(prob, states, 10, tols, steady_state=ss, serial=True)
+    for t in tols:
+        assert [r.N for r in maps[t]] == [r.N for r in lq.min_time_map(prob, states, 10, steady_state=ss, tol=t,
+                                                                         serial=True)]
+
+
+def test_several_tolerances_closed_form_scalar():
+    """x+ = x + u, |u| <= 1, x̄ = 0: d(N) = max(|x̂| - N, 0), so N(tol) = ceil(|x̂| - tol)."""
+    prob = lq.EconomicOCP(lambda x, u: x + u, lambda x, u: x[0] ** 2 + u[0] ** 2, 1, 1,
+                          x_bounds=([-10], [10]), u_bounds=([-1], [1]))
+    ss = lq.solve_steady_state(prob)
+    tols = (1e-6, 0.3, 0.6, 1.7)
+    maps = lq.min_time_maps(prob, [[3.5], [-2.2]], 10, tols, steady_state=ss, serial=True)
+    for t in tols:
+        assert [r.N for r in maps[t]] == [int(np.ceil(3.5 - t)), int(np.ceil(2.2 - t))]

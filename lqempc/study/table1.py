@@ -99,7 +99,7 @@ def fit_quality(fit: dict, dev: dict) -> dict:
 
 
 def stage_min_time(ctx: StudyContext) -> None:
-    from ..horizon import min_time_map
+    from ..horizon import min_time_maps
 
     st = ctx.settings
     G, desc = min_time_states(ctx)
@@ -108,9 +108,10 @@ def stage_min_time(ctx: StudyContext) -> None:
         raise StageSkipped(f"no sampled state could be projected onto the {st.N_max}-step reachable set of x̄")
     ctx.log(f"min-time (i): {len(G)} initial states ({desc['kind']})")
     dep = []
-    for tol in (st.tol,) + tuple(st.tol_sweep):
-        mt = min_time_map(ctx.prob, G, st.N_max, steady_state=ctx.ss, tol=tol, executor=ctx.executor,
-                          quiet=ctx.quiet)
+    tols = (st.tol,) + tuple(t for t in st.tol_sweep if t != st.tol)
+    maps = min_time_maps(ctx.prob, G, st.N_max, tols, steady_state=ctx.ss, executor=ctx.executor, quiet=ctx.quiet)
+    for tol in tols:
+        mt = maps[float(tol)]
         if tol == st.tol:
             ctx.rep["min_time"] = [{"x0": G[j].tolist(), "N": r.N} for j, r in enumerate(mt)]
         feas = [r.N for r in mt if r.N is not None]
