@@ -41,7 +41,7 @@ from .problem import Scheme
 from .solution import Attempt, OCPSolution
 from .status import Status
 
-__all__ = ["FatropBackend", "FATROP_DEFAULTS"]
+__all__ = ["FatropBackend", "FATROP_DEFAULTS", "stagewise_nlp", "fatrop_solution", "fatrop_multipliers"]
 
 #: lqempc's FATROP settings (a user's ``OCPOptions.fatrop`` is merged over them)
 FATROP_DEFAULTS = {"print_level": 0, "tol": 1e-10, "max_iter": 500}
@@ -66,38 +66,17 @@ class FatropBackend:
         if self._solver is not None:
             return
         nlp = self.nlp
-        prob, N, ss, L = nlp.prob, nlp.N, nlp.ss, nlp.layout
-        nx, nu, nh = prob.nx, prob.nu, prob.nh
-        X = [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)]
-        U = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
-        w, g, eq, J = [], [], [], 0
-        for k in range(N):
-            w += [X[k], U[k]]
-            g.append(X[k + 1] - prob.f(X[k], U[k]))
-            eq += [True] * nx
-            if nh:
-                g.append(prob.h(X[k], U[k]))
-                eq += [False] * nh
-            J += prob.ell(X[k], U[k])
-        w.append(X[N])
-        if L.aux:
-            uN = ca.SX.sym("uN", nu)
-            w.append(uN)
-            g.append(prob.h(X[N], uN))
-            eq += [False] * nh
-        if nlp.scheme is Scheme.LINEAR_PENALTY:
-            J += ca.dot(ss.lam, X[N])
+        N, ss, nx = nlp.N, nlp.ss, nlp.prob.nx
+        wv, J, gv, eq = stagewise_nlp(nlp)
         opts = {"structure_detection": "auto", "equality": eq, "expand": True, "print_time": False,
                 "error_on_fail": False, "fatrop": dict(self.options)}
-        self._n_g = sum(int(e.shape[0]) for e in g)
-        wv, gv = ca.vertcat(*w), ca.vertcat(*g)
         self._solver = ca.nlpsol(f"ocp_fatrop_{nlp.scheme.value}_{N}", "fatrop", {"x": wv, "f": J, "g": gv}, opts)
         lag = J + ca.sum1(gv)  # every row with a nonzero weight: its curvature shows in the Hessian
         self._finite = ca.Function("fatrop_start_check", [wv], [J, gv, ca.gradient(J, wv), ca.jacobian(gv, wv),
                                                                 ca.hessian(lag, wv)[0]])
         lbw, ubw = nlp.lbw[self.perm].copy(), nlp.ubw[self.perm].copy()
         if nlp.scheme is Scheme.TERMINAL_EQUALITY:
-            i = N * (nx + nu)
+            i = N * (nx + nlp.prob.nu)
             lbw[i:i + nx] = ubw[i:i + nx] = ss.x
         self._lbw, self._ubw = lbw, ubw
         self._lbg = np.where(np.array(eq), 0.0, -np.inf)
@@ -120,46 +99,77 @@ class FatropBackend:
             dt = time.perf_counter() - t0
         st = self._solver.stats()
         ok = bool(st.get("success", False))
-        sol = self._solution(res, st, dt, ok)
+        sol = fatrop_solution(self.nlp, self.perm, res, st, dt, ok)
         return sol, Attempt(self.name, sol.status, "" if sol.success else f"return status {st.get('return_status')}", dt)
 
-    def _solution(self, res, st, dt: float, ok: bool) -> OCPSolution:
-        nlp = self.nlp
-        prob, N, L = nlp.prob, nlp.N, nlp.layout
-        nx, nu, nh = prob.nx, prob.nu, prob.nh
-        ws = np.asarray(res["x"]).ravel()
-        w = np.empty_like(ws)
-        w[self.perm] = ws
-        X, U, uN = L.unpack(w)
-        lx = np.empty_like(ws)
-        lx[self.perm] = np.asarray(res["lam_x"]).ravel()
-        lX, lU, luN = L.unpack(lx)
-        lg = np.asarray(res["lam_g"]).ravel()
-        per = nx + nh
-        gaps = np.stack([lg[k * per:k * per + nx] for k in range(N)])
-        lam = np.vstack([-lX[0], -gaps])
-        mh = np.zeros((N + 1, nh))
-        for k in range(N):
-            mh[k] = lg[k * per + nx:(k + 1) * per]
-        if L.aux:
-            mh[N] = lg[N * per:]
-        nu_t = None
-        lXb = lX.copy()
-        lXb[0] = 0.0  # x_0 is fixed: its multiplier is λ_0
-        if nlp.scheme is Scheme.TERMINAL_EQUALITY:
-            nu_t, lXb[N] = lX[N].copy(), 0.0
-        xu, xl = split_two_sided(lXb)
-        uu, ul = split_two_sided(np.vstack([lU, luN.reshape(1, nu) if luN is not None else np.zeros((1, nu))]))
-        mu = np.hstack([xu, xl, uu, ul, np.maximum(mh, 0.0)])
-        finite = bool(np.all(np.isfinite(w)) and np.all(np.isfinite(lam)))
-        status = Status.SOLVED if ok and finite else (Status.MAX_ITER if "iter" in str(st.get("return_status", ""))
-                                                      else Status.FAILED)
-        its = int(st.get("iter_count", 0))
-        msg = (f"fatrop: converged after {its} iterations" if status is Status.SOLVED
-               else f"fatrop failed: return status {st.get('return_status')}")
-        return OCPSolution(x=X.copy(), u=U.copy(), lam=lam, mu=mu, cost=float(res["f"]), success=status is Status.SOLVED,
-                           status=status, message=msg, solver=self.name, solve_time=dt, scheme=nlp.scheme,
-                           terminal_multiplier=nu_t, u_terminal=None if uN is None else uN.copy(), iterations=its)
+
+def stagewise_nlp(nlp) -> tuple:
+    """The plain OCP in stage-wise order ``(x_0, u_0, x_1, …, x_N, (u_N))``: ``(w, J, g, equality flags)``."""
+    prob, N, ss, L = nlp.prob, nlp.N, nlp.ss, nlp.layout
+    nx, nu, nh = prob.nx, prob.nu, prob.nh
+    X = [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)]
+    U = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
+    w, g, eq, J = [], [], [], 0
+    for k in range(N):
+        w += [X[k], U[k]]
+        g.append(X[k + 1] - prob.f(X[k], U[k]))
+        eq += [True] * nx
+        if nh:
+            g.append(prob.h(X[k], U[k]))
+            eq += [False] * nh
+        J += prob.ell(X[k], U[k])
+    w.append(X[N])
+    if L.aux:
+        uN = ca.SX.sym("uN", nu)
+        w.append(uN)
+        g.append(prob.h(X[N], uN))
+        eq += [False] * nh
+    if nlp.scheme is Scheme.LINEAR_PENALTY:
+        J += ca.dot(ss.lam, X[N])
+    return ca.vertcat(*w), J, ca.vertcat(*g), eq
+
+
+def fatrop_multipliers(nlp, lX, lU, luN, lg) -> tuple:
+    """``(λ, μ, ν)`` in lqempc's convention from FATROP's bound multipliers (layout order) and row multipliers."""
+    prob, N, L = nlp.prob, nlp.N, nlp.layout
+    nx, nu, nh = prob.nx, prob.nu, prob.nh
+    per = nx + nh
+    gaps = np.stack([lg[k * per:k * per + nx] for k in range(N)])
+    lam = np.vstack([-lX[0], -gaps])
+    mh = np.zeros((N + 1, nh))
+    for k in range(N):
+        mh[k] = lg[k * per + nx:(k + 1) * per]
+    if L.aux:
+        mh[N] = lg[N * per:]
+    nu_t = None
+    lXb = lX.copy()
+    lXb[0] = 0.0  # x_0 is fixed: its multiplier is λ_0
+    if nlp.scheme is Scheme.TERMINAL_EQUALITY:
+        nu_t, lXb[N] = lX[N].copy(), 0.0
+    xu, xl = split_two_sided(lXb)
+    uu, ul = split_two_sided(np.vstack([lU, luN.reshape(1, nu) if luN is not None else np.zeros((1, nu))]))
+    return lam, np.hstack([xu, xl, uu, ul, np.maximum(mh, 0.0)]), nu_t
+
+
+def fatrop_solution(nlp, perm: np.ndarray, res, st, dt: float, ok: bool) -> OCPSolution:
+    """FATROP's result (stage-wise order) as an :class:`OCPSolution` in the layout, with its status."""
+    L = nlp.layout
+    ws = np.asarray(res["x"]).ravel()
+    w = np.empty_like(ws)
+    w[perm] = ws
+    X, U, uN = L.unpack(w)
+    lx = np.empty_like(ws)
+    lx[perm] = np.asarray(res["lam_x"]).ravel()
+    lam, mu, nu_t = fatrop_multipliers(nlp, *L.unpack(lx), np.asarray(res["lam_g"]).ravel())
+    finite = bool(np.all(np.isfinite(w)) and np.all(np.isfinite(lam)))
+    status = Status.SOLVED if ok and finite else (Status.MAX_ITER if "iter" in str(st.get("return_status", ""))
+                                                  else Status.FAILED)
+    its = int(st.get("iter_count", 0))
+    msg = (f"fatrop: converged after {its} iterations" if status is Status.SOLVED
+           else f"fatrop failed: return status {st.get('return_status')}")
+    return OCPSolution(x=X.copy(), u=U.copy(), lam=lam, mu=mu, cost=float(res["f"]), success=status is Status.SOLVED,
+                       status=status, message=msg, solver="fatrop", solve_time=dt, scheme=nlp.scheme,
+                       terminal_multiplier=nu_t, u_terminal=None if uN is None else uN.copy(), iterations=its)
 
 
 def _pushed_inside(w: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:

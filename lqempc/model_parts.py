@@ -1,6 +1,7 @@
 """The parts of :class:`lqempc.EconomicOCP` that are not its validation: its boxes and its other constructors.
 
 - :class:`ModelBoxes`: the bounds and the boxes every sampler uses;
+- :class:`ModelRows`: the stacked constraint function ``g`` and its row labels;
 - :class:`ModelConstructors`: a model from an ODE or a do-mpc model, a copy with changes, the lifted model.
 
 They are mixins of :class:`lqempc.EconomicOCP` (a frozen dataclass that sets
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Callable
 
+import casadi as ca
 import numpy as np
 
 if TYPE_CHECKING:  # annotations only: problem.py imports this module
@@ -69,6 +71,31 @@ class ModelBoxes:
     @property
     def u_ub(self) -> np.ndarray:
         return self._uub.copy()
+
+
+class ModelRows:
+    """The stacked constraint function ``g = (x - x_ub, x_lb - x, u - u_ub, u_lb - u, h)`` and its row labels."""
+
+    @property
+    def ng(self) -> int:
+        """Number of rows of the stacked constraint function ``g``."""
+        return 2 * self.nx + 2 * self.nu + self.nh
+
+    def g_names(self) -> list[str]:
+        """Labels of the rows of ``g`` in lqempc's fixed order."""
+        return (
+            [f"x[{i}] <= ub" for i in range(self.nx)]
+            + [f"x[{i}] >= lb" for i in range(self.nx)]
+            + [f"u[{i}] <= ub" for i in range(self.nu)]
+            + [f"u[{i}] >= lb" for i in range(self.nu)]
+            + [f"h[{i}] <= 0" for i in range(self.nh)]
+        )
+
+    def g(self, x, u):
+        """The stacked constraint function ``g(x, u)`` (CasADi or numeric)."""
+        return ca.vertcat(
+            x - self._xub, self._xlb - x, u - self._uub, self._ulb - u, self._h(x, u)
+        )
 
 
 class ModelConstructors:

@@ -41,7 +41,7 @@ from .problem import EconomicOCP, Scheme
 from .stage_rows import initial_working_set, update_working_set
 from .steady_state import SteadyState
 
-__all__ = ["NewtonResult", "RiccatiNewton"]
+__all__ = ["NewtonResult", "RiccatiNewton", "kkt_residuals", "converged"]
 
 
 @dataclass(frozen=True)
@@ -135,42 +135,18 @@ class RiccatiNewton:
         self.tol, self.max_iter, self.max_changes = tol, max_iter, max_changes
         self.stages = StageModel(prob, N)
         self.rows = self.stages.rows
-        self._qN = steady_state.lam.copy() if scheme is Scheme.LINEAR_PENALTY else np.zeros(prob.nx)
-        self.step = NewtonStep(prob.nx, prob.nu, N, scheme, steady_state.x, self._qN, self.rows)
+        self.qN = steady_state.lam.copy() if scheme is Scheme.LINEAR_PENALTY else np.zeros(prob.nx)
+        self.step = NewtonStep(prob.nx, prob.nu, N, scheme, steady_state.x, self.qN, self.rows)
 
-    def _terminal_u(self, uN: Optional[np.ndarray]) -> np.ndarray:
+    def terminal_u(self, uN: Optional[np.ndarray]) -> np.ndarray:
         return np.asarray(self.ss.u if uN is None else uN, float).reshape(-1)
 
     def _evaluate(self, X, U, lam, mu, uN) -> Stages:
-        return self.stages.evaluate(X, U, lam, mu, self._terminal_u(uN))
-
-    def _step(self, x0, X, st: Stages, W):
-        return self.step(x0, X, st, W)
+        return self.stages.evaluate(X, U, lam, mu, self.terminal_u(uN))
 
     def initial_working_set(self, mu: Optional[np.ndarray]) -> np.ndarray:
         """Rows with a multiplier in ``mu`` (a warm start), else the steady state's active rows at every stage."""
         return initial_working_set(self.rows, self.N, mu, self.ss.mu)
-
-    def _residuals(self, x0, X, lam, mu, nu, st: Stages, W) -> tuple[float, float]:
-        """Infinity norms of the primal (gaps, working-set rows, ``x_N = x̄``) and dual residuals."""
-        nx, N = self.prob.nx, self.N
-        pr = max(np.abs(x0 - X[0]).max(), np.abs(st.F - X[1:]).max())
-        if W.any():
-            pr = max(pr, float(np.abs(st.g[W]).max()))
-        du = st.G + np.einsum("kij,ki->kj", st.J, lam[1:])  # ∇ℓ + [A B]ᵀ λ_{k+1}
-        du[:, :nx] -= lam[:-1]
-        dN = self._qN - lam[-1]
-        for k in np.nonzero(mu.any(axis=1))[0]:
-            j = np.nonzero(mu[k])[0]
-            Gz = self.rows.jacobian(j, st.hz_at(k, N))
-            if k < N:
-                du[k] += Gz.T @ mu[k, j]
-            else:
-                dN = dN + Gz[:, :nx].T @ mu[k, j]
-        if nu is not None:  # x_N = x̄ with multiplier ν
-            pr = max(pr, np.abs(X[-1] - self.ss.x).max())
-            dN = dN + nu
-        return float(pr), float(max(np.abs(du).max(), np.abs(dN).max()))
 
     def solve(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, lam: Optional[np.ndarray],
               uN: Optional[np.ndarray] = None, nu: Optional[np.ndarray] = None, mu: Optional[np.ndarray] = None,
@@ -200,24 +176,8 @@ class RiccatiNewton:
             if update_working_set(W, mu, g, tol_mu, tol_g):
                 mu = np.where(W, mu, 0.0)
                 continue
-            return self._finish(x0, X, U, lam, mu, nu, uN, W, st, total, tol_mu)
+            return converged(self, x0, X, U, lam, mu, nu, uN, W, st, total, tol_mu)
         return NewtonResult(False, "working set did not settle", X, U, lam, float("nan"), total, nu)
-
-    def _finish(self, x0, X, U, lam, mu, nu, uN, W, st: Stages, total: int, tol_mu: float) -> NewtonResult:
-        """The converged KKT point, once its second-order conditions and the auxiliary ``u_N`` hold."""
-        weak = W & (mu <= tol_mu)
-        if weak.any() and not self.step.pivots_positive(st, X, W & ~weak):
-            return NewtonResult(False, "a weakly active row (multiplier 0) leaves, when released, an indefinite "
-                                "reduced Hessian: a KKT point but no local minimiser", X, U, lam, float("nan"),
-                                total, nu)
-        uT = None
-        if self.prob.nh:
-            uT = self.stages.terminal_input(X[self.N], self._terminal_u(uN), self.tol)
-            if uT is None:
-                return NewtonResult(False, "terminal path constraint h(x_N, u_N) <= 0 not met", X, U, lam,
-                                    float("nan"), total, nu)
-        cost = st.cost + float(self._qN @ X[-1])
-        return NewtonResult(True, "converged", X, U, lam, cost, total, nu, uT, np.maximum(mu, 0.0), W)
 
     def _newton(self, x0, X, U, lam, mu, nu, uN, W):
         """Newton steps on one working set: the converged iterate, or ``(reason, iterations)``."""
@@ -229,7 +189,7 @@ class RiccatiNewton:
             if not (np.all(np.isfinite(st.F)) and np.all(np.isfinite(st.H)) and np.all(np.isfinite(st.G))
                     and np.all(np.isfinite(lam))):
                 return "not finite", it
-            pr, du = self._residuals(x0, X, lam, mu, nu, st, W)
+            pr, du = kkt_residuals(self, x0, X, lam, mu, nu, st, W)
             if pr <= self.tol and du <= self.tol:
                 return X, U, lam, mu, nu, st, it
             if it == self.max_iter:
@@ -242,3 +202,42 @@ class RiccatiNewton:
             if isinstance(step, str):
                 return step, it
             X, U, lam, mu, nu = X + step[0], U + step[1], step[2], step[3], step[4]
+
+
+def kkt_residuals(nw: "RiccatiNewton", x0, X, lam, mu, nu, st: Stages, W) -> tuple[float, float]:
+    """Infinity norms of the primal (gaps, working-set rows, ``x_N = x̄``) and dual residuals."""
+    nx, N = nw.prob.nx, nw.N
+    pr = max(np.abs(x0 - X[0]).max(), np.abs(st.F - X[1:]).max())
+    if W.any():
+        pr = max(pr, float(np.abs(st.g[W]).max()))
+    du = st.G + np.einsum("kij,ki->kj", st.J, lam[1:])  # ∇ℓ + [A B]ᵀ λ_{k+1}
+    du[:, :nx] -= lam[:-1]
+    dN = nw.qN - lam[-1]
+    for k in np.nonzero(mu.any(axis=1))[0]:
+        j = np.nonzero(mu[k])[0]
+        Gz = nw.rows.jacobian(j, st.hz_at(k, N))
+        if k < N:
+            du[k] += Gz.T @ mu[k, j]
+        else:
+            dN = dN + Gz[:, :nx].T @ mu[k, j]
+    if nu is not None:  # x_N = x̄ with multiplier ν
+        pr = max(pr, np.abs(X[-1] - nw.ss.x).max())
+        dN = dN + nu
+    return float(pr), float(max(np.abs(du).max(), np.abs(dN).max()))
+
+
+def converged(nw: "RiccatiNewton", x0, X, U, lam, mu, nu, uN, W, st: Stages, total: int, tol_mu: float) -> NewtonResult:
+    """The converged KKT point, once its second-order conditions and the auxiliary ``u_N`` hold."""
+    weak = W & (mu <= tol_mu)
+    if weak.any() and not nw.step.pivots_positive(st, X, W & ~weak):
+        return NewtonResult(False, "a weakly active row (multiplier 0) leaves, when released, an indefinite "
+                            "reduced Hessian: a KKT point but no local minimiser", X, U, lam, float("nan"),
+                            total, nu)
+    uT = None
+    if nw.prob.nh:
+        uT = nw.stages.terminal_input(X[nw.N], nw.terminal_u(uN), nw.tol)
+        if uT is None:
+            return NewtonResult(False, "terminal path constraint h(x_N, u_N) <= 0 not met", X, U, lam,
+                                float("nan"), total, nu)
+    cost = st.cost + float(nw.qN @ X[-1])
+    return NewtonResult(True, "converged", X, U, lam, cost, total, nu, uT, np.maximum(mu, 0.0), W)

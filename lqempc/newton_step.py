@@ -15,7 +15,8 @@ from .problem import Scheme
 from .riccati.homogeneous import CompiledBackward, backward, backward_list
 from .stage_rows import RowSet, reduce_stage, row_multipliers
 
-__all__ = ["NewtonStep"]
+__all__ = ["NewtonStep", "homogeneous", "stage_constraints", "reduced", "terminal_multiplier", "forward",
+           "working_set_multipliers"]
 
 
 class NewtonStep:
@@ -28,62 +29,6 @@ class NewtonStep:
         self.m = nx + 1 + (nx if self.te else 0)  # dimension of x̂
         self._compiled = None  # built on the first unconstrained step (False: the numpy recursion)
 
-    def homogeneous(self, X, st: Stages):
-        """Stage Jacobians and Hessians in ``x̂ = (δx, 1, (ν))``, the terminal ``P̂_N`` and the gaps ``c``."""
-        nx, nu, N, m = self.nx, self.nu, self.N, self.m
-        n1 = nx + 1
-        J, H, G, c = st.J, st.H, st.G, st.F - X[1:]
-        # Ĵ_k = [[A, c, 0, B], [0, 1, 0, 0], [0, 0, I, 0]], Ĥ_k = [[H_xx, g_x, 0, H_xu], [g_xᵀ, 0, 0, g_uᵀ], 0, [H_ux, g_u, 0, H_uu]]
-        Jt = np.zeros((N, m, m + nu))
-        Jt[:, :nx, :nx], Jt[:, :nx, nx], Jt[:, :nx, m:], Jt[:, nx, nx] = J[:, :, :nx], c, J[:, :, nx:], 1.0
-        Jt[:, n1:m, n1:m] = np.eye(m - n1)
-        Ht = np.zeros((N, m + nu, m + nu))
-        Ht[:, :nx, :nx], Ht[:, :nx, m:], Ht[:, m:, :nx], Ht[:, m:, m:] = (
-            H[:, :nx, :nx], H[:, :nx, nx:], H[:, nx:, :nx], H[:, nx:, nx:])
-        Ht[:, :nx, nx], Ht[:, nx, :nx], Ht[:, m:, nx], Ht[:, nx, m:] = G[:, :nx], G[:, :nx], G[:, nx:], G[:, nx:]
-        Pt = np.zeros((m, m))
-        Pt[:nx, nx] = Pt[nx, :nx] = self.qN
-        if self.te:  # ½x̂ᵀP̂x̂ ∋ νᵀ(x_N + X_N - x̄)
-            Pt[:nx, n1:] = Pt[n1:, :nx] = np.eye(nx)
-            Pt[nx, n1:] = Pt[n1:, nx] = X[-1] - self.x_bar
-        return Jt, Ht, Pt, c
-
-    def stage_constraints(self, st: Stages, W: np.ndarray, c: np.ndarray) -> list:
-        """Per stage ``k < N``: ``(E_k, e_k, own rows, next-stage state rows, G_x, row scales)`` or None.
-
-        Rows are normalised: their independence through the inputs must not
-        depend on their units."""
-        N, nx, nu = self.N, self.nx, self.nu
-        pure = self.rows.pure_state
-        out = []
-        for k in range(N):
-            own = np.nonzero(W[k] & ~pure)[0]
-            nxt = np.nonzero(W[k + 1] & pure)[0]
-            if not (own.size or nxt.size):
-                out.append(None)
-                continue
-            Eo = self.rows.jacobian(own, st.hz_at(k, N)) if own.size else np.zeros((0, nx + nu))
-            Gn = self.rows.jacobian(nxt, st.hz_at(k + 1, N))[:, :nx] if nxt.size else np.zeros((0, nx))
-            E = np.vstack([Eo, Gn @ st.J[k]])
-            e = np.concatenate([st.g[k, own], st.g[k + 1, nxt] + Gn @ c[k]])
-            scale = np.maximum(np.abs(E).max(axis=1), 1e-300)
-            out.append((E / scale[:, None], e / scale, own, nxt, Gn, scale))
-        return out
-
-    def reduced(self, st: Stages, X, W: np.ndarray):
-        """The stage data with working-set rows eliminated: ``(Jt, Ht, Pt, Jr, Hr, red, cons)`` or a reason."""
-        Jt, Ht, Pt, c = self.homogeneous(X, st)
-        cons = self.stage_constraints(st, W, c) if W.any() else [None] * self.N
-        Jr, Hr, red = list(Jt), list(Ht), [None] * self.N
-        for k, cs in enumerate(cons):
-            if cs is None:
-                continue
-            r = reduce_stage(Jt[k], Ht[k], cs[0], cs[1], self.m, self.nx)
-            if isinstance(r, str):
-                return f"{r} (stage {k})"
-            Jr[k], Hr[k], red[k] = r[0], r[1], (r[2], r[3])
-        return Jt, Ht, Pt, Jr, Hr, red, cons
-
     def _backward(self, Jt, Ht, Pt, Jr, Hr, red):
         if any(r is not None for r in red):
             return backward_list(Jr, Hr, Pt)
@@ -94,7 +39,7 @@ class NewtonStep:
 
     def pivots_positive(self, st: Stages, X, W: np.ndarray) -> bool:
         """The reduced Hessian on the face of ``W`` is positive definite (one backward pass)."""
-        r = self.reduced(st, X, W)
+        r = reduced(self, st, X, W)
         return not isinstance(r, str) and not isinstance(backward_list(r[3], r[4], r[2]), str)
 
     def __call__(self, x0, X, st: Stages, W: np.ndarray):
@@ -107,7 +52,7 @@ class NewtonStep:
         rows leave free.
         """
         nx, N, m = self.nx, self.N, self.m
-        r = self.reduced(st, X, W)
+        r = reduced(self, st, X, W)
         if isinstance(r, str):
             return r
         Jt, Ht, Pt, Jr, Hr, red, cons = r
@@ -118,38 +63,115 @@ class NewtonStep:
         xh = np.zeros(m)
         xh[:nx], xh[nx] = x0 - X[0], 1.0
         nu_t = None
-        if self.te:  # maximise V_0 over ν: P̂_νν ν = -P̂_ν,(x,1) x̂
-            n1 = nx + 1
-            A_, b_ = Ps[0][n1:, n1:], -Ps[0][n1:, :n1] @ xh[:n1]
-            nu_t = np.linalg.lstsq(A_, b_, rcond=None)[0]
-            if np.abs(A_ @ nu_t - b_).max() > 1e-8 * max(1.0, np.abs(b_).max()):
+        if self.te:
+            nu_t = terminal_multiplier(Ps[0], xh, nx)
+            if nu_t is None:
                 return "x_N = x̄ not reachable"
-            xh[n1:] = nu_t
-        Xh, dU = np.zeros((N + 1, m)), np.zeros((N, self.nu))
-        Xh[0] = xh
-        for k in range(N):
-            v = Ks[k] @ Xh[k]
-            Xh[k + 1] = Jr[k][:, :m] @ Xh[k] + Jr[k][:, m:] @ v
-            dU[k] = v if red[k] is None else red[k][0] @ Xh[k] + red[k][1] @ v
+            xh[nx + 1:] = nu_t
+        Xh, dU = forward(xh, Ks, Jr, red, m, self.nu)
         lam = np.stack([Ps[k][:nx, :] @ Xh[k] for k in range(N + 1)])
-        mu = self._multipliers(cons, Jt, Ht, Ps, Xh, dU, lam) if W.any() else np.zeros((N + 1, self.rows.ng))
+        mu = working_set_multipliers(self, cons, Jt, Ht, Ps, Xh, dU, lam) if W.any() else np.zeros((N + 1, self.rows.ng))
         if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(mu))):
             return "not finite"
         return Xh[:, :nx], dU, lam, mu, nu_t
 
-    def _multipliers(self, cons, Jt, Ht, Ps, Xh, dU, lam) -> np.ndarray:
-        """``μ`` of the working set from each stage's input stationarity; adjoints of state rows updated."""
-        nx, N, m = self.nx, self.N, self.m
-        mu = np.zeros((N + 1, self.rows.ng))
-        for k, cs in enumerate(cons):
-            if cs is None:
-                continue
-            E, e, own, nxt, Gn, scale = cs
-            zh = np.concatenate([Xh[k], dU[k]])
-            r_u = (Ht[k] @ zh + Jt[k].T @ (Ps[k + 1] @ Xh[k + 1]))[m:]
-            nu_k = row_multipliers(E[:, nx:], r_u) / scale  # the multipliers of the unscaled rows
-            mu[k, own] = nu_k[:own.size]
-            mu[k + 1, nxt] = nu_k[own.size:]
-            if nxt.size:  # the costate of the formulation with the state rows at their own stage
-                lam[k + 1] += Gn.T @ nu_k[own.size:]
-        return mu
+
+def working_set_multipliers(step: "NewtonStep", cons, Jt, Ht, Ps, Xh, dU, lam) -> np.ndarray:
+    """``μ`` of the working set from each stage's input stationarity; adjoints of state rows updated."""
+    nx, N, m = step.nx, step.N, step.m
+    mu = np.zeros((N + 1, step.rows.ng))
+    for k, cs in enumerate(cons):
+        if cs is None:
+            continue
+        E, e, own, nxt, Gn, scale = cs
+        zh = np.concatenate([Xh[k], dU[k]])
+        r_u = (Ht[k] @ zh + Jt[k].T @ (Ps[k + 1] @ Xh[k + 1]))[m:]
+        nu_k = row_multipliers(E[:, nx:], r_u) / scale  # the multipliers of the unscaled rows
+        mu[k, own] = nu_k[:own.size]
+        mu[k + 1, nxt] = nu_k[own.size:]
+        if nxt.size:  # the costate of the formulation with the state rows at their own stage
+            lam[k + 1] += Gn.T @ nu_k[own.size:]
+    return mu
+
+
+def homogeneous(step: "NewtonStep", X, st: Stages):
+    """Stage Jacobians and Hessians in ``x̂ = (δx, 1, (ν))``, the terminal ``P̂_N`` and the gaps ``c``."""
+    nx, nu, N, m = step.nx, step.nu, step.N, step.m
+    n1 = nx + 1
+    J, H, G, c = st.J, st.H, st.G, st.F - X[1:]
+    # Ĵ_k = [[A, c, 0, B], [0, 1, 0, 0], [0, 0, I, 0]], Ĥ_k = [[H_xx, g_x, 0, H_xu], [g_xᵀ, 0, 0, g_uᵀ], 0, [H_ux, g_u, 0, H_uu]]
+    Jt = np.zeros((N, m, m + nu))
+    Jt[:, :nx, :nx], Jt[:, :nx, nx], Jt[:, :nx, m:], Jt[:, nx, nx] = J[:, :, :nx], c, J[:, :, nx:], 1.0
+    Jt[:, n1:m, n1:m] = np.eye(m - n1)
+    Ht = np.zeros((N, m + nu, m + nu))
+    Ht[:, :nx, :nx], Ht[:, :nx, m:], Ht[:, m:, :nx], Ht[:, m:, m:] = (
+        H[:, :nx, :nx], H[:, :nx, nx:], H[:, nx:, :nx], H[:, nx:, nx:])
+    Ht[:, :nx, nx], Ht[:, nx, :nx], Ht[:, m:, nx], Ht[:, nx, m:] = G[:, :nx], G[:, :nx], G[:, nx:], G[:, nx:]
+    Pt = np.zeros((m, m))
+    Pt[:nx, nx] = Pt[nx, :nx] = step.qN
+    if step.te:  # ½x̂ᵀP̂x̂ ∋ νᵀ(x_N + X_N - x̄)
+        Pt[:nx, n1:] = Pt[n1:, :nx] = np.eye(nx)
+        Pt[nx, n1:] = Pt[n1:, nx] = X[-1] - step.x_bar
+    return Jt, Ht, Pt, c
+
+def stage_constraints(step: "NewtonStep", st: Stages, W: np.ndarray, c: np.ndarray) -> list:
+    """Per stage ``k < N``: ``(E_k, e_k, own rows, next-stage state rows, G_x, row scales)`` or None.
+
+    Rows are normalised: their independence through the inputs must not
+    depend on their units."""
+    N, nx, nu = step.N, step.nx, step.nu
+    pure = step.rows.pure_state
+    out = []
+    for k in range(N):
+        own = np.nonzero(W[k] & ~pure)[0]
+        nxt = np.nonzero(W[k + 1] & pure)[0]
+        if not (own.size or nxt.size):
+            out.append(None)
+            continue
+        Eo = step.rows.jacobian(own, st.hz_at(k, N)) if own.size else np.zeros((0, nx + nu))
+        Gn = step.rows.jacobian(nxt, st.hz_at(k + 1, N))[:, :nx] if nxt.size else np.zeros((0, nx))
+        E = np.vstack([Eo, Gn @ st.J[k]])
+        e = np.concatenate([st.g[k, own], st.g[k + 1, nxt] + Gn @ c[k]])
+        scale = np.maximum(np.abs(E).max(axis=1), 1e-300)
+        out.append((E / scale[:, None], e / scale, own, nxt, Gn, scale))
+    return out
+
+def reduced(step: "NewtonStep", st: Stages, X, W: np.ndarray):
+    """The stage data with working-set rows eliminated: ``(Jt, Ht, Pt, Jr, Hr, red, cons)`` or a reason."""
+    Jt, Ht, Pt, c = homogeneous(step, X, st)
+    cons = stage_constraints(step, st, W, c) if W.any() else [None] * step.N
+    Jr, Hr, red = list(Jt), list(Ht), [None] * step.N
+    for k, cs in enumerate(cons):
+        if cs is None:
+            continue
+        r = reduce_stage(Jt[k], Ht[k], cs[0], cs[1], step.m, step.nx)
+        if isinstance(r, str):
+            return f"{r} (stage {k})"
+        Jr[k], Hr[k], red[k] = r[0], r[1], (r[2], r[3])
+    return Jt, Ht, Pt, Jr, Hr, red, cons
+
+
+def terminal_multiplier(P0: np.ndarray, xh: np.ndarray, nx: int):
+    """``ν`` of ``x_N = x̄``: maximise ``V_0`` over it, ``P̂_νν ν = -P̂_ν,(x,1) x̂``, or None if unreachable.
+
+    By least squares, since the system is singular when ``(A, B)`` has
+    uncontrollable modes; a residual left there means the linearised
+    ``x_N = x̄`` is not reachable."""
+    n1 = nx + 1
+    A_, b_ = P0[n1:, n1:], -P0[n1:, :n1] @ xh[:n1]
+    nu_t = np.linalg.lstsq(A_, b_, rcond=None)[0]
+    if np.abs(A_ @ nu_t - b_).max() > 1e-8 * max(1.0, np.abs(b_).max()):
+        return None
+    return nu_t
+
+
+def forward(xh0: np.ndarray, Ks: list, Jr: list, red: list, m: int, nu: int):
+    """The forward pass ``x̂_{k+1} = Ĵ_k (x̂_k, v_k)``, ``v_k = K_k x̂_k``, with the inputs of reduced stages."""
+    N = len(Ks)
+    Xh, dU = np.zeros((N + 1, m)), np.zeros((N, nu))
+    Xh[0] = xh0
+    for k in range(N):
+        v = Ks[k] @ Xh[k]
+        Xh[k + 1] = Jr[k][:, :m] @ Xh[k] + Jr[k][:, m:] @ v
+        dU[k] = v if red[k] is None else red[k][0] @ Xh[k] + red[k][1] @ v
+    return Xh, dU

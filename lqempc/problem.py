@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from .exceptions import ModelError
-from .model_parts import ModelBoxes, ModelConstructors
+from .model_parts import ModelBoxes, ModelConstructors, ModelRows
 from .wording import plural
 
 __all__ = ["EconomicOCP", "Scheme", "as_scheme", "check_horizon", "check_state"]
@@ -133,7 +133,7 @@ def _bounds(bounds: object, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 @dataclass(frozen=True, eq=False)
-class EconomicOCP(ModelConstructors, ModelBoxes):
+class EconomicOCP(ModelConstructors, ModelRows, ModelBoxes):
     r"""An economic OCP: dynamics, stage cost, bounds and path constraints.
 
     Parameters
@@ -225,56 +225,20 @@ class EconomicOCP(ModelConstructors, ModelBoxes):
     jacobian_rtol: Optional[float] = None
 
     def __post_init__(self) -> None:
-        for attr in ("nx", "nu"):
-            v = getattr(self, attr)
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1:
-                raise ModelError(f"{attr} must be an integer >= 1, got {v!r}")
-        for attr in ("dynamics", "stage_cost"):
-            if not callable(getattr(self, attr)):
-                raise ModelError(f"{attr} must be callable f(x, u), got {getattr(self, attr)!r}")
-        if self.constraints is not None and not callable(self.constraints):
-            raise ModelError(f"constraints must be callable h(x, u) or None, got {self.constraints!r}")
+        _check_arguments(self)
         xlb, xub = _bounds(self.x_bounds, self.nx, "x_bounds")
         ulb, uub = _bounds(self.u_bounds, self.nu, "u_bounds")
-        for attr, n, pre in (("x_names", self.nx, "x"), ("u_names", self.nu, "u")):
-            names = getattr(self, attr)
-            if names is None:
-                names = [f"{pre}[{i}]" for i in range(n)]
-            elif isinstance(names, str) or len(list(names)) != n:
-                raise ModelError(f"{attr} must be a sequence of {n} names, got {names!r}")
-            object.__setattr__(self, attr, tuple(str(v) for v in names))
-        object.__setattr__(self, "_box", _sample_box(self.sample_box, self.nx, self.nu))
-        object.__setattr__(self, "_xlb", xlb)
-        object.__setattr__(self, "_xub", xub)
-        object.__setattr__(self, "_ulb", ulb)
-        object.__setattr__(self, "_uub", uub)
-        x = ca.SX.sym("x", self.nx)
-        u = ca.SX.sym("u", self.nu)
-        f = self._evaluate("dynamics", self.dynamics, x, u, self.nx)
-        ell = self._evaluate("stage_cost", self.stage_cost, x, u, 1)
-        if self.constraints is not None:
-            h = self._evaluate("constraints", self.constraints, x, u, None)
-        else:
-            h = ca.SX(0, 1)
-        if self.jacobian_rtol is not None and not (np.isfinite(self.jacobian_rtol) and 0 <= self.jacobian_rtol < 1):
-            raise ModelError(f"jacobian_rtol must be a number in [0, 1), got {self.jacobian_rtol!r}")
+        for attr, value in (("_box", _sample_box(self.sample_box, self.nx, self.nu)), ("_xlb", xlb), ("_xub", xub),
+                            ("_ulb", ulb), ("_uub", uub)):
+            object.__setattr__(self, attr, value)
+        x, u = ca.SX.sym("x", self.nx), ca.SX.sym("u", self.nu)
+        f = _evaluate("dynamics", self.dynamics, x, u, self.nx)
+        ell = _evaluate("stage_cost", self.stage_cost, x, u, 1)
+        h = _evaluate("constraints", self.constraints, x, u, None) if self.constraints is not None else ca.SX(0, 1)
         object.__setattr__(self, "nh", int(h.shape[0]))
         object.__setattr__(self, "_f", ca.Function("f", [x, u], [f], ["x", "u"], ["xf"]))
         object.__setattr__(self, "_l", ca.Function("l", [x, u], [ell], ["x", "u"], ["l"]))
         object.__setattr__(self, "_h", ca.Function("h", [x, u], [h], ["x", "u"], ["h"]))
-
-    @staticmethod
-    def _evaluate(part: str, fun: Callable, x, u, n: Optional[int]):
-        """``fun`` on SX symbols, flattened to plain SX where CasADi can (:func:`_flatten_calls`)."""
-        if isinstance(fun, ca.Function):
-            out = _call_function(part, fun, x, u)
-        else:
-            try:
-                out = fun(x, u)
-            except Exception as exc:  # user code: report which part failed
-                raise ModelError(f"{part}(x, u) failed on CasADi symbols: {type(exc).__name__}: {exc}") from exc
-        out = _column(part, out, n)
-        return _flatten_calls(part, fun, out, x, u, n)
 
     # -- CasADi functions of the model (built once) ----------------------
     @property
@@ -306,27 +270,6 @@ class EconomicOCP(ModelConstructors, ModelBoxes):
             return float(self.jacobian_rtol)
         return ADAPTIVE_INTEGRATOR_RTOL if any(c in _ADAPTIVE for c in self.embedded) else 0.0
 
-    @property
-    def ng(self) -> int:
-        """Number of rows of the stacked constraint function ``g``."""
-        return 2 * self.nx + 2 * self.nu + self.nh
-
-    def g_names(self) -> list[str]:
-        """Labels of the rows of ``g`` in lqempc's fixed order."""
-        return (
-            [f"x[{i}] <= ub" for i in range(self.nx)]
-            + [f"x[{i}] >= lb" for i in range(self.nx)]
-            + [f"u[{i}] <= ub" for i in range(self.nu)]
-            + [f"u[{i}] >= lb" for i in range(self.nu)]
-            + [f"h[{i}] <= 0" for i in range(self.nh)]
-        )
-
-    def g(self, x, u):
-        """The stacked constraint function ``g(x, u)`` (CasADi or numeric)."""
-        return ca.vertcat(
-            x - self._xub, self._xlb - x, u - self._uub, self._ulb - u, self._h(x, u)
-        )
-
     def __reduce__(self):
         """Pickle through the model's CasADi functions (serialised expression graphs).
 
@@ -340,6 +283,41 @@ class EconomicOCP(ModelConstructors, ModelBoxes):
 
     def __repr__(self) -> str:
         return f"EconomicOCP(name={self.name!r}, nx={self.nx}, nu={self.nu}, nh={self.nh})"
+
+
+def _check_arguments(m: "EconomicOCP") -> None:
+    """Dimensions, callables, names and ``jacobian_rtol`` of a new model; the names normalised to tuples."""
+    for attr in ("nx", "nu"):
+        v = getattr(m, attr)
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1:
+            raise ModelError(f"{attr} must be an integer >= 1, got {v!r}")
+    for attr in ("dynamics", "stage_cost"):
+        if not callable(getattr(m, attr)):
+            raise ModelError(f"{attr} must be callable f(x, u), got {getattr(m, attr)!r}")
+    if m.constraints is not None and not callable(m.constraints):
+        raise ModelError(f"constraints must be callable h(x, u) or None, got {m.constraints!r}")
+    for attr, n, pre in (("x_names", m.nx, "x"), ("u_names", m.nu, "u")):
+        names = getattr(m, attr)
+        if names is None:
+            names = [f"{pre}[{i}]" for i in range(n)]
+        elif isinstance(names, str) or len(list(names)) != n:
+            raise ModelError(f"{attr} must be a sequence of {n} names, got {names!r}")
+        object.__setattr__(m, attr, tuple(str(v) for v in names))
+    if m.jacobian_rtol is not None and not (np.isfinite(m.jacobian_rtol) and 0 <= m.jacobian_rtol < 1):
+        raise ModelError(f"jacobian_rtol must be a number in [0, 1), got {m.jacobian_rtol!r}")
+
+
+def _evaluate(part: str, fun: Callable, x, u, n: Optional[int]):
+    """``fun`` on SX symbols, flattened to plain SX where CasADi can (:func:`_flatten_calls`)."""
+    if isinstance(fun, ca.Function):
+        out = _call_function(part, fun, x, u)
+    else:
+        try:
+            out = fun(x, u)
+        except Exception as exc:  # user code: report which part failed
+            raise ModelError(f"{part}(x, u) failed on CasADi symbols: {type(exc).__name__}: {exc}") from exc
+    out = _column(part, out, n)
+    return _flatten_calls(part, fun, out, x, u, n)
 
 
 def _rebuild(f, ell, h, nx, nu, xb, ub, name, x_names=None, u_names=None, sample_box=None,

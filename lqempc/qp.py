@@ -30,15 +30,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._compat import keyword_only, warn_renamed
-from .convexify import convexify, stage_hessians
-from .convexity import equality_qp_data, repeated_block_diag
+from .convexify import convexify
 from .dissipativity import QuadraticStorage
 from .exceptions import ModelError, NotConvexError, SolverError
 from .layout import OCPLayout
 from .lq import LQApproximation
-from .multipliers import unrotate_adjoints
 from .options import LQOptions
 from .problem import Scheme, as_scheme, check_horizon
+from .qp_assembly import cone_violation, lq_solution, qp_equalities, qp_hessian, qp_linear_term
 from .qp_backends import CLARABEL_SETTINGS, OSQP_SETTINGS, QP_BACKENDS
 from .riccati import LQFeedback, lq_feedback, riccati_solution
 from .solution import OCPSolution
@@ -120,51 +119,20 @@ class LQOCPSolver:
         """The QP solver's name (``osqp`` or ``clarabel``)."""
         return self.method
 
-    # -- assembly ------------------------------------------------------
-    def _hessian(self) -> "sp.csr_matrix":
-        """QP Hessian in the layout ``[X; U; (u_N)]`` for the chosen convexification."""
-        lqa, N, cv, L = self.lqa, self.N, self.convexification, self.layout
-        te = self.scheme is Scheme.TERMINAL_EQUALITY
-        PN, _ = lqa.terminal_cost(self.scheme)
-        W0, Ws = stage_hessians(lqa, cv.P, cv.f, cv.rho0, cv.active_rows)
-        HN = PN + (0 * cv.P if te else cv.P)  # x_N = x̄ is fixed in (i): the constant term is dropped
-        blocks = [W0] + [Ws] * (N - 1) + [HN] + ([np.zeros((L.nu, L.nu))] if L.aux else [])
-        Hs = repeated_block_diag(blocks)
-        perm = L.stage_permutation()
-        Pm = sp.csr_matrix((np.ones(L.nw), (perm, np.arange(L.nw))), shape=(L.nw, L.nw))
-        H = Pm @ Hs @ Pm.T
-        if cv.rho:
-            H = H + cv.rho * (self._equalities().T @ self._equalities())
-        return H.tocsr()
-
-    def _equalities(self) -> "sp.csr_matrix":
-        """Rows ``Δx_0``, ``AΔx_k + BΔu_k - Δx_{k+1}`` (and ``Δx_N`` in scheme (i)) over the layout."""
-        _, E = equality_qp_data(self.lqa, self.N, self.scheme)
-        return sp.hstack([E, sp.csr_matrix((E.shape[0], self.layout.nw - E.shape[1]))]).tocsr()
-
     def _build(self, settings: dict) -> None:
-        lqa, N, L = self.lqa, self.N, self.layout
+        lqa, N, L, cv = self.lqa, self.N, self.layout, self.convexification
         PN, pN = lqa.terminal_cost(self.scheme)
-        c = np.zeros(L.nw)
-        c[:N * L.nx] = np.tile(lqa.q, N)
-        c[L.nX:L.nX + L.nU] = np.tile(lqa.r, N)
-        c[N * L.nx:L.nX] += pN
         # kinds 2 and 3 add ½ρ‖Δx_0 - Δx̂‖²: the linear term gets -ρΔx̂ on x_0 at each solve
-        self._x0_weight = self.convexification.rho + self.convexification.rho0
-        Eq = self._equalities()
-        self._n_eq = Eq.shape[0]
-        Ai, b_in, self._imap = self._inequalities()
-        self._n_in = Ai.shape[0]
+        self._x0_weight = cv.rho + cv.rho0
+        Eq = qp_equalities(lqa, N, self.scheme, L)
+        self.n_equalities = Eq.shape[0]
+        Ai, b_in, self.row_map = stage_rows(lqa, L)
         self._A = sp.vstack([Eq, Ai]).tocsc()
-        self._cost_data = (lqa.W, lqa.w, PN, pN)  # for the unrotated objective, built once
-        self._c = c
-        H = sp.triu(self._hessian().tocsc()).tocsc()
-        self._qp = QP_BACKENDS[self.method](H, c, self._A, np.zeros(self._n_eq), b_in, settings)
+        self.cost_data = (lqa.W, lqa.w, PN, pN)  # for the unrotated objective, built once
+        self._c = qp_linear_term(lqa, N, self.scheme, L)
+        H = sp.triu(qp_hessian(lqa, N, self.scheme, cv, L, Eq).tocsc()).tocsc()
+        self._qp = QP_BACKENDS[self.method](H, self._c, self._A, np.zeros(self.n_equalities), b_in, settings)
 
-    def _inequalities(self):
-        return stage_rows(self.lqa, self.layout)
-
-    # -- solve ---------------------------------------------------------
     def solve(self, x0, *, raise_on_failure: bool = False) -> OCPSolution:
         """Solve from ``x̂ = x0`` (absolute coordinates); only vectors are updated."""
         lqa, L = self.lqa, self.layout
@@ -186,46 +154,20 @@ class LQOCPSolver:
         ok = status is Status.SOLVED
         msg = f"{self.method}: {text} after {it} iterations" if ok else f"{self.method} failed: {text}"
         if ok and not self.convexification.exact_always:
-            viol = self._cone_violation(y)
-            if viol > 1e-6 * max(1.0, float(np.abs(y).max())):
-                ok, status = False, Status.INEXACT
-                msg = (f"{self.method} solved the critical-cone convexification, but the rows "
-                       f"{list(self.convexification.active_rows)} left their bounds (by {viol:.3g}): "
-                       "the result is not the LQ-OCP's solution")
+            ok, status, msg = self._check_cone(y, ok, status, msg)
         if not ok and raise_on_failure:
             raise SolverError(f"LQ-OCP (N={self.N}, scheme {self.scheme.value}) of {lqa.name}: {msg}", status)
-        return self._solution(y, mult, ok, status, msg, dt, it)
+        return lq_solution(self, y, mult, ok, status, msg, dt, it)
 
-    def _cone_violation(self, y: np.ndarray) -> float:
-        """Largest ``|Ĉ Δz_k|`` over the stages where the critical-cone term acts."""
-        lqa, N, L = self.lqa, self.N, self.layout
-        act = np.asarray(self.convexification.active_rows, int)
-        Ch = np.hstack([lqa.C, lqa.D])[act]
-        X, U, _ = L.unpack(y)
-        R = np.hstack([X[:N], U]) @ Ch.T
-        R[0, act < 2 * L.nx] = 0.0  # no state-bound rows at k = 0
-        return float(np.abs(R).max()) if R.size else 0.0
-
-    def _solution(self, y, mult, ok, status, msg, dt, it) -> OCPSolution:
-        lqa, N, P, L = self.lqa, self.N, self.convexification.P, self.layout
-        nx = L.nx
-        dX, dU, duN = L.unpack(y)
-        # multipliers of the rotated QP (both solvers: Lagrangian + multᵀ(A y - b))
-        lam_t = np.vstack([-mult[:nx], mult[nx:nx + N * nx].reshape(N, nx)])
-        lam = unrotate_adjoints(lam_t, dX, P)  # λ_k = λ̃_k - P Δx_k (module docstring)
-        mu = np.zeros((N + 1, lqa.C.shape[0]))
-        mu[self._imap] = np.maximum(mult[self._n_eq:], 0.0)
-        nu_t = mult[nx + N * nx:self._n_eq].copy() if L.terminal_equality else None
-        # objective of the original (unrotated) LQ-OCP in deviation coordinates
-        W, w, PN, pN = self._cost_data
-        dZ = np.hstack([dX[:-1], dU])
-        cost = float(0.5 * np.einsum("ki,ij,kj->", dZ, W, dZ) + (dZ @ w).sum()
-                     + 0.5 * dX[-1] @ PN @ dX[-1] + pN @ dX[-1])
-        return OCPSolution(
-            x=dX + lqa.x_bar, u=dU + lqa.u_bar, lam=lam, mu=mu, cost=cost, success=ok,
-            status=status, message=msg, solver=self.method, solve_time=dt, scheme=self.scheme,
-            terminal_multiplier=nu_t, u_terminal=None if duN is None else duN + lqa.u_bar, iterations=it,
-        )
+    def _check_cone(self, y: np.ndarray, ok: bool, status: Status, msg: str):
+        """A critical-cone convexification is exact only where its rows stay on their bounds."""
+        viol = cone_violation(self.lqa, self.layout, self.convexification.active_rows, y)
+        if viol > 1e-6 * max(1.0, float(np.abs(y).max())):
+            return False, Status.INEXACT, (
+                f"{self.method} solved the critical-cone convexification, but the rows "
+                f"{list(self.convexification.active_rows)} left their bounds (by {viol:.3g}): "
+                "the result is not the LQ-OCP's solution")
+        return ok, status, msg
 
 
 def stage_rows(lqa: LQApproximation, L: OCPLayout, rows=None):

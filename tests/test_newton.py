@@ -84,7 +84,7 @@ def test_riccati_step_equals_dense_kkt_solve(model, scheme, compiled, monkeypatc
     nw = RiccatiNewton(prob, N, scheme, ss)
     none = np.zeros((N + 1, prob.ng), bool)  # no row in the working set: the step of the equality NLP
     st = nw._evaluate(X, U, lam, np.zeros((N + 1, prob.ng)), None)
-    step = nw._step(x0, X, st, none)
+    step = nw.step(x0, X, st, none)
     assert not isinstance(step, str), step
     step = step[:3] + step[4:]  # (dX, dU, λ, ν): the working set's μ is empty here
     ref, K, rhs = _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam, nu)
