@@ -414,39 +414,18 @@ class _Sweep:
         sc, lqa = self.sc, self.lqa
         ref = _active_pattern(rows[-1][3], lqa, sc.cost, sc.rows)  # nearest to x̄
         for i, r, d, a, b in rows:
-            e = self._errors(a, b, np.ones(lqa.nx), np.ones(lqa.nu), np.ones(sc.rows.size), 1.0, self.proj_raw)
-            es = self._errors(a, b, sc.x, sc.u, sc.rows, sc.cost, self.proj)
+            e = _errors(a, b, np.ones(lqa.nx), np.ones(lqa.nu), np.ones(sc.rows.size), 1.0, self.proj_raw)
+            es = _errors(a, b, sc.x, sc.u, sc.rows, sc.cost, self.proj)
             changed = bool(np.any(_active_pattern(a, lqa, sc.cost, sc.rows) != ref))
             self.samples.append({"radius": float(r), "direction": d.tolist(), "order": (i, j),
                                  "active_set_changed": changed, "solvers": [a.solver, b.solver],
                                  **{k: float(v) for k, v in e.items()},
                                  **{f"scaled_{k}": float(v) for k, v in es.items()}})
 
-    @staticmethod
-    def _errors(a, b, sx, su, rows, c, proj) -> dict:
-        dlam = (a.lam - b.lam) * sx / c
-        e = {"x": np.abs((a.x - b.x) / sx).max(), "u": np.abs((a.u - b.u) / su).max(), "lam": np.abs(dlam).max(),
-             "mu": np.abs((a.mu - b.mu) * rows / c).max()}
-        if proj is not None:
-            e["lam_raw"] = e["lam"]
-            e["lam"] = np.abs(dlam @ proj.T).max()
-        return e
-
-    def _worst(self, radii, prefix: str, changed) -> dict:
-        errors = {k: np.full(radii.size, np.nan) for k in self.keys}
-        radius_index = {float(r): i for i, r in enumerate(radii)}
-        for row in self.samples:
-            if row["radius"] in changed:
-                continue
-            i = radius_index[row["radius"]]
-            for k in self.keys:
-                v = row[prefix + k]
-                errors[k][i] = v if np.isnan(errors[k][i]) else max(errors[k][i], v)
-        return errors
-
     def result(self, radii, N, D, excluded, V) -> LQComparison:
         changed = sorted({row["radius"] for row in self.samples if row["active_set_changed"]}, reverse=True)
-        errors, scaled = self._worst(radii, "", changed), self._worst(radii, "scaled_", changed)
+        errors = _worst(self.samples, self.keys, radii, "", changed)
+        scaled = _worst(self.samples, self.keys, radii, "scaled_", changed)
         for rows in (self.failures, self.samples):  # radius by radius
             rows.sort(key=lambda row: row.pop("order"))
         cls = {k: classify_order(radii, scaled[k]) for k in self.keys}
@@ -456,6 +435,30 @@ class _Sweep:
                             failures=self.failures, samples=self.samples, excluded=excluded,
                             unobservable_basis=V, outcomes=outcomes, outcome=_overall(outcomes),
                             active_set_changed=changed, scaled_errors=scaled)
+
+
+def _errors(a, b, sx, su, rows, c, proj) -> dict:
+    """Largest differences of one nonlinear/LQ pair, in the scales given (λ projected when ``proj``)."""
+    dlam = (a.lam - b.lam) * sx / c
+    e = {"x": np.abs((a.x - b.x) / sx).max(), "u": np.abs((a.u - b.u) / su).max(), "lam": np.abs(dlam).max(),
+         "mu": np.abs((a.mu - b.mu) * rows / c).max()}
+    if proj is not None:
+        e["lam_raw"] = e["lam"]
+        e["lam"] = np.abs(dlam @ proj.T).max()
+    return e
+
+def _worst(samples: list, keys: tuple, radii, prefix: str, changed) -> dict:
+    """Per radius, the worst error of each quantity over the samples whose active set did not change."""
+    errors = {k: np.full(radii.size, np.nan) for k in keys}
+    radius_index = {float(r): i for i, r in enumerate(radii)}
+    for row in samples:
+        if row["radius"] in changed:
+            continue
+        i = radius_index[row["radius"]]
+        for k in keys:
+            v = row[prefix + k]
+            errors[k][i] = v if np.isnan(errors[k][i]) else max(errors[k][i], v)
+    return errors
 
 
 def reachable_directions(lqa: LQApproximation, N: int, D: np.ndarray) -> tuple:

@@ -16,7 +16,7 @@ import numpy as np
 
 from .problem import Scheme
 
-__all__ = ["RotatedDerivatives", "DENSE_MX_NX"]
+__all__ = ["RotatedDerivatives", "rotated_gradient", "DENSE_MX_NX"]
 
 DENSE_MX_NX = 16  # from this many states on, the rotated Hessian uses matrix products (stage_hessian)
 
@@ -46,34 +46,8 @@ class RotatedDerivatives:
         G = ca.Function("nlp_g", [w, p], [nlp["g"]]).expand()  # the constraints do not see P
         ws, ps = ca.SX.sym("w", G.size1_in(0)), ca.SX.sym("p", G.size1_in(1))
         jg = ca.Function("nlp_jac_g", [ws, ps], [ca.jacobian(G(ws, ps), ws)])
-        return ca.Function("nlp_jac_fg", [w, p], [nlp["f"], self.gradient(w, P), nlp["g"], jg(w, p)],
+        return ca.Function("nlp_jac_fg", [w, p], [nlp["f"], rotated_gradient(self.nlp, w, P), nlp["g"], jg(w, p)],
                            ["x", "p"], ["f", "grad_f_x", "g", "jac_g_x"])
-
-    def gradient(self, w: ca.MX, P: np.ndarray) -> ca.MX:
-        """Gradient of the rotated objective, stage by stage, rotation by matrix products."""
-        prob, ss, L, N = self.nlp.prob, self.nlp.ss, self.nlp.layout, self.nlp.N
-        nx, nu = prob.nx, prob.nu
-        x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
-        z = ca.vertcat(x, u)
-        fx, ell, _ = self.nlp.stage(None)(x, u)
-        parts = ca.Function("stage_parts", [x, u], [fx, ca.densify(ca.jacobian(fx, z)), ca.gradient(ell, z)])
-        X, U = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
-        fv, Jf, gl = parts(X, U)
-        Pm = ca.DM(P)
-        g = gl + ca.vertcat(ca.mtimes(Pm, X - ss.x), ca.MX.zeros(nu)) - ca.mtimes(Jf.T, ca.mtimes(Pm, fv - ss.x))
-        stage = ca.Function("stage_grad", [X, U], [g])
-        Xw = ca.reshape(w[:L.nX], nx, N + 1)
-        Uw = ca.reshape(w[L.nX:L.nX + L.nU], nu, N)
-        Gs = stage.map(N)(Xw[:, :N], Uw)
-        gN = ca.MX.zeros(nx)
-        if self.nlp.scheme is Scheme.LINEAR_PENALTY:
-            gN += ss.lam
-        if self.nlp.scheme is not Scheme.TERMINAL_EQUALITY:
-            gN += ca.mtimes(Pm, Xw[:, N] - ss.x)
-        out = [ca.vec(ca.horzcat(Gs[:nx, :], gN)), ca.vec(Gs[nx:, :])]
-        if L.aux:
-            out.append(ca.MX.zeros(nu))
-        return ca.vertcat(*out)
 
     def hess_lag(self, P: Optional[np.ndarray]) -> ca.Function:
         """The NLP's Lagrangian Hessian (full, as sqpmethod wants it), assembled stage by stage.
@@ -145,3 +119,29 @@ class RotatedDerivatives:
         H = H0(X, U, S, LAM - S * ca.mtimes(ca.DM(P), fv - xb), MU) + S * (E - ca.mtimes(Jf.T, ca.mtimes(ca.DM(P), Jf)))
         return ca.Function("stage_hess_dense", [X, U, S, LAM, MU], [H])
 
+
+def rotated_gradient(ocp, w: ca.MX, P: np.ndarray) -> ca.MX:
+    """Gradient of the rotated objective, stage by stage, rotation by matrix products."""
+    prob, ss, L, N = ocp.prob, ocp.ss, ocp.layout, ocp.N
+    nx, nu = prob.nx, prob.nu
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+    z = ca.vertcat(x, u)
+    fx, ell, _ = ocp.stage(None)(x, u)
+    parts = ca.Function("stage_parts", [x, u], [fx, ca.densify(ca.jacobian(fx, z)), ca.gradient(ell, z)])
+    X, U = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
+    fv, Jf, gl = parts(X, U)
+    Pm = ca.DM(P)
+    g = gl + ca.vertcat(ca.mtimes(Pm, X - ss.x), ca.MX.zeros(nu)) - ca.mtimes(Jf.T, ca.mtimes(Pm, fv - ss.x))
+    stage = ca.Function("stage_grad", [X, U], [g])
+    Xw = ca.reshape(w[:L.nX], nx, N + 1)
+    Uw = ca.reshape(w[L.nX:L.nX + L.nU], nu, N)
+    Gs = stage.map(N)(Xw[:, :N], Uw)
+    gN = ca.MX.zeros(nx)
+    if ocp.scheme is Scheme.LINEAR_PENALTY:
+        gN += ss.lam
+    if ocp.scheme is not Scheme.TERMINAL_EQUALITY:
+        gN += ca.mtimes(Pm, Xw[:, N] - ss.x)
+    out = [ca.vec(ca.horzcat(Gs[:nx, :], gN)), ca.vec(Gs[nx:, :])]
+    if L.aux:
+        out.append(ca.MX.zeros(nu))
+    return ca.vertcat(*out)

@@ -228,6 +228,20 @@ SCHEME_STYLE = {"i": dict(color="C0", marker="o", ls="-", ms=9, mfc="none", mew=
                             mec="k", mew=0.6)}
 
 
+def _stage_axis(ax) -> None:
+    """Integer ticks of the stage ``k``, margins, and a readable span around a constant curve."""
+    from matplotlib.ticker import MaxNLocator
+
+    ax.set_xlabel("$k$", fontsize=10)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.margins(x=0.04, y=0.1)
+    lo, hi = ax.get_ylim()
+    if hi - lo < 1e-9 * max(1.0, abs(lo), abs(hi)):  # a constant: a readable span around it
+        mid = 0.5 * (lo + hi)
+        ax.set_ylim(mid - 0.05 * max(1.0, abs(mid)), mid + 0.05 * max(1.0, abs(mid)))
+    ax.grid(alpha=0.3)
+
+
 def plot_adjoints(results: dict, lam_bar, u_bar, note: str = "", *, raw: bool = False,
                   x_names=None, u_names=None):
     """λ_k and u_k of the three schemes started at ``x̄``, with ``λ̄`` and ``ū`` drawn in.
@@ -259,7 +273,6 @@ def plot_adjoints(results: dict, lam_bar, u_bar, note: str = "", *, raw: bool = 
     True
     """
     from matplotlib.lines import Line2D
-    from matplotlib.ticker import MaxNLocator
 
     plt = _plt()
     nx, nu = len(lam_bar), len(u_bar)
@@ -299,14 +312,7 @@ def plot_adjoints(results: dict, lam_bar, u_bar, note: str = "", *, raw: bool = 
         axs[nx + j].set_ylabel(r"input $u_k$" + ("" if nu == 1 and name in ("$u$", "$u_{0}$") else f" ({name})"),
                                fontsize=10)
     for ax in axs:
-        ax.set_xlabel("$k$", fontsize=10)
-        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.margins(x=0.04, y=0.1)
-        lo, hi = ax.get_ylim()
-        if hi - lo < 1e-9 * max(1.0, abs(lo), abs(hi)):  # a constant: a readable span around it
-            mid = 0.5 * (lo + hi)
-            ax.set_ylim(mid - 0.05 * max(1.0, abs(mid)), mid + 0.05 * max(1.0, abs(mid)))
-        ax.grid(alpha=0.3)
+        _stage_axis(ax)
     handles["bar"] = Line2D([], [], color="k", lw=1.0, ls=(0, (1, 2)),
                             label=r"steady state $\bar\lambda$, $\bar u$")
     h = fig.get_figheight()
@@ -352,8 +358,6 @@ def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=Non
     True
     """
     from matplotlib.colors import BoundaryNorm
-    from matplotlib.lines import Line2D
-    from matplotlib.ticker import MaxNLocator
 
     plt = _plt()
     pts = np.asarray(points, float)
@@ -366,21 +370,7 @@ def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=Non
              rf"{n_reach} of {len(vals)} states reach $\bar x$")
     unreach = rf"$\bar x$ not reachable with $N \leq {N_max}$"
     if nx == 1:
-        fig, ax = plt.subplots(figsize=(6.4, 4.0))
-        ax.plot(pts[feas, 0], vals[feas], "s", ms=5, label=r"$N^0_{\bar x}(\hat x)$")
-        if (~feas).any():
-            ax.plot(pts[~feas, 0], np.full((~feas).sum(), N_max + 1), "x", c="red", ms=7,
-                    label=unreach + f" (drawn at {N_max + 1})")
-        if x_bar is not None:
-            ax.axvline(x_bar[0], color="k", ls=":", lw=0.8, label=r"$\bar x$")
-        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.set_xlabel(f"initial state {labels[0]}")
-        ax.set_ylabel(r"$N^0_{\bar x}(\hat x)$")
-        ax.set_title(title, fontsize=8.5)
-        ax.legend(fontsize=8.5, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
-        ax.grid(alpha=0.3)
-        fig.tight_layout()
-        return fig
+        return _min_time_line(plt, pts, vals, feas, N_max, x_bar, labels, title, unreach)
     pairs = [(0, 1)] if nx == 2 else [(0, 1), (0, 2), (1, 2)]
     fig, axs = plt.subplots(1, len(pairs), figsize=(4.3 * len(pairs) + 1.4, 4.6), squeeze=False,
                             layout="constrained")
@@ -407,6 +397,38 @@ def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=Non
         ax.set_xlabel(labels[i])
         ax.set_ylabel(labels[j])
         ax.grid(alpha=0.2)
+    _min_time_keys(fig, axs, sc, used, cmap, norm, feas, at_bar, x_bar, unreach)
+    note = (f"\npairwise projections of {len(vals)} samples" + (f" ({sampling})" if sampling else "")
+            + "; each marker is one sample") if nx > 2 else ""
+    fig.suptitle(title + note, fontsize=9.5)
+    return fig
+
+
+def _min_time_line(plt, pts, vals, feas, N_max, x_bar, labels, title, unreach):
+    """:func:`plot_min_time` for one state: ``N`` against ``x̂`` with integer ticks."""
+    from matplotlib.ticker import MaxNLocator
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.plot(pts[feas, 0], vals[feas], "s", ms=5, label=r"$N^0_{\bar x}(\hat x)$")
+    if (~feas).any():
+        ax.plot(pts[~feas, 0], np.full((~feas).sum(), N_max + 1), "x", c="red", ms=7,
+                label=unreach + f" (drawn at {N_max + 1})")
+    if x_bar is not None:
+        ax.axvline(x_bar[0], color="k", ls=":", lw=0.8, label=r"$\bar x$")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlabel(f"initial state {labels[0]}")
+    ax.set_ylabel(r"$N^0_{\bar x}(\hat x)$")
+    ax.set_title(title, fontsize=8.5)
+    ax.legend(fontsize=8.5, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def _min_time_keys(fig, axs, sc, used, cmap, norm, feas, at_bar, x_bar, unreach) -> None:
+    """The colour bar (several values of ``N``) or legend entries (one value), the crosses and the star."""
+    from matplotlib.lines import Line2D
+
     handles = []
     if sc is not None and used.size > 1:
         ticks = used[::int(np.ceil(used.size / 15))]
@@ -424,10 +446,6 @@ def plot_min_time(points, values, tol: float, N_max: int, x_bar=None, labels=Non
                               label=r"$\bar x$" + (r" ($N = 0$)" if at_bar.any() else "")))
     if handles:
         fig.legend(handles=handles, fontsize=9, loc="outside lower center", ncol=len(handles), frameon=False)
-    note = (f"\npairwise projections of {len(vals)} samples" + (f" ({sampling})" if sampling else "")
-            + "; each marker is one sample") if nx > 2 else ""
-    fig.suptitle(title + note, fontsize=9.5)
-    return fig
 
 
 def plot_deviation_fit(N_values, deviations, fit=None, paper=(7.6e-2, 0.29)):
