@@ -27,7 +27,8 @@ def _median_time(fn, repeats: int) -> float:
 
 
 def bench_lq(repeats: int) -> None:
-    """LQ-OCP re-solves (OSQP, Clarabel, the exact Riccati recursion) against one warm-started Ipopt step."""
+    """LQ-OCP re-solves (``LQOCPSolver`` with OSQP, Clarabel, the Riccati affine law, and "auto") against one
+    warm-started Ipopt step."""
     prob = lq.models.cstr()
     ss = lq.solve_steady_state(prob)
     lqa = lq.linearize(prob, ss)
@@ -40,25 +41,14 @@ def bench_lq(repeats: int) -> None:
     for N in (10, 20, 50, 100):
         t_nl, t_sq = (_warm_step_time(lq.OCPSolver(prob, N, "iii", steady_state=ss, method=m), xs)
                       for m in ("ipopt", "sqp"))
-        for solver in ("osqp", "clarabel", "riccati"):
-            make = (lambda: _RiccatiLQ(lqa, N)) if solver == "riccati" else \
-                (lambda: LQOCPSolver(lqa, N, "iii", method=solver, storage=storage))
+        for solver in ("osqp", "clarabel", "riccati", "auto"):
+            make = lambda: LQOCPSolver(lqa, N, "iii", method=solver, storage=storage)
             t_setup = _median_time(make, max(3, repeats // 3))
             s = make()
             it = iter(xs * 3)
             t_solve = _median_time(lambda: s.solve(next(it)), repeats)
             print(f"{N:>4} {solver:>9} {1e3 * t_setup:>11.2f} {1e3 * t_solve:>14.3f} {1e3 * t_nl:>16.3f} "
                   f"{t_nl / t_solve:>9.1f} {1e3 * t_sq:>15.3f} {t_sq / t_solve:>7.1f}", flush=True)
-
-
-class _RiccatiLQ:
-    """The exact Riccati solution of the LQ-OCP (``solve_lq_ocp(..., method="riccati")``) behind ``solve``."""
-
-    def __init__(self, lqa, N: int):
-        self.lqa, self.N = lqa, N
-
-    def solve(self, x0):
-        return lq.solve_lq_ocp(self.lqa, x0, self.N, "iii", method="riccati")
 
 
 def _warm_step_time(solver, xs) -> float:

@@ -19,7 +19,7 @@ def main():
     ss = lq.solve_steady_state(prob)
     n, N_max = (11, 20) if a.quick else (21, 30)
     G = lq.grid_states(prob, n)
-    res = min_time_map(prob, G, N_max, ss, tol=a.tol, serial=a.quick)
+    res = min_time_map(prob, G, N_max, steady_state=ss, tol=a.tol, serial=a.quick)
     Ns = [r.N for r in res]
     feas = [v for v in Ns if v is not None]
     print(f"tol {a.tol:g}: {len(feas)} of {len(G)} grid states reach x̄; largest N = {max(feas) if feas else None}")

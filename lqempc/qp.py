@@ -35,7 +35,7 @@ from .dissipativity import QuadraticStorage
 from .exceptions import ModelError, NotConvexError, SolverError
 from .layout import OCPLayout
 from .lq import LQApproximation
-from .options import LQOptions
+from .options import LQ_METHODS, LQOptions
 from .problem import Scheme, as_scheme, check_horizon
 from .qp_assembly import cone_violation, lq_solution, qp_equalities, qp_hessian, qp_linear_term
 from .qp_backends import CLARABEL_SETTINGS, OSQP_SETTINGS, QP_BACKENDS
@@ -57,7 +57,11 @@ class LQOCPSolver:
     lqa : LQApproximation
     N : int
     scheme : Scheme or str
-    method : {"osqp", "clarabel"}
+    method : {"osqp", "clarabel", "riccati", "auto"}
+        The QP solver; or ``"riccati"``, the exact recursion's affine law,
+        certified only where no inequality is active (``status=DECLINED``
+        otherwise, no QP set up); or ``"auto"``: that, then the active-set
+        recursion, then Clarabel on the QP (set up on first need).
     storage : QuadraticStorage, optional
         Storage for the rotation; by default the one computed for ``lqa``
         (:func:`lqempc.dissipativity.storage_for`).
@@ -66,9 +70,10 @@ class LQOCPSolver:
 
     Attributes
     ----------
-    convexification : Convexification
+    convexification : Convexification or None
         How the QP was made convex (:mod:`lqempc.convexify`) and the exact
-        convexity verdict of the LQ-OCP.
+        convexity verdict of the LQ-OCP; None until a QP is set up
+        (``"riccati"``, and ``"auto"`` before the recursions first decline).
     layout : OCPLayout
         The variable order ``[X; U; (u_N)]``, the same as the nonlinear OCP's.
 
@@ -106,21 +111,24 @@ class LQOCPSolver:
                  storage: Optional[QuadraticStorage] = None, settings: Optional[dict] = None):
         if not isinstance(lqa, LQApproximation):
             raise ModelError(f"lqa must be an LQApproximation, got {type(lqa).__name__}")
-        if method not in SOLVERS:
-            raise ModelError(f"unknown method {method!r}: expected one of {SOLVERS}")
+        if method not in LQ_METHODS:
+            raise ModelError(f"unknown method {method!r}: expected one of {LQ_METHODS}")
         self.lqa, self.N, self.scheme, self.method = lqa, check_horizon(N), as_scheme(scheme), method
         self.layout = OCPLayout(lqa.nx, lqa.nu, lqa.h_rows, self.N, self.scheme is Scheme.TERMINAL_EQUALITY)
-        self.convexification = cv = convexify(lqa, self.N, self.scheme, storage)
-        self.storage = cv.storage
-        self._build(settings or {})
+        self.convexification, self.storage, self._qp = None, storage, None
+        self._settings = dict(settings or {})
+        if method in SOLVERS:  # a QP solver named: set up now, so that a non-convex LQ-OCP is refused here
+            self._build()
 
     @property
     def solver(self) -> str:
-        """The QP solver's name (``osqp`` or ``clarabel``)."""
-        return self.method
+        """The QP solver's name (``osqp`` or ``clarabel``; Clarabel behind ``auto``, none behind ``riccati``)."""
+        return self.method if self.method in SOLVERS else ("clarabel" if self.method == "auto" else "riccati")
 
-    def _build(self, settings: dict) -> None:
-        lqa, N, L, cv = self.lqa, self.N, self.layout, self.convexification
+    def _build(self) -> None:
+        lqa, N, L = self.lqa, self.N, self.layout
+        self.convexification = cv = convexify(lqa, N, self.scheme, self.storage)
+        self.storage = cv.storage
         PN, pN = lqa.terminal_cost(self.scheme)
         # kinds 2 and 3 add ½ρ‖Δx_0 - Δx̂‖²: the linear term gets -ρΔx̂ on x_0 at each solve
         self._x0_weight = cv.rho + cv.rho0
@@ -131,7 +139,8 @@ class LQOCPSolver:
         self.cost_data = (lqa.W, lqa.w, PN, pN)  # for the unrotated objective, built once
         self._c = qp_linear_term(lqa, N, self.scheme, L)
         H = sp.triu(qp_hessian(lqa, N, self.scheme, cv, L, Eq).tocsc()).tocsc()
-        self._qp = QP_BACKENDS[self.method](H, self._c, self._A, np.zeros(self.n_equalities), b_in, settings)
+        self._qp = QP_BACKENDS[self.solver](H, self._c, self._A, np.zeros(self.n_equalities), b_in,
+                                            self._settings)
 
     def solve(self, x0, *, raise_on_failure: bool = False) -> OCPSolution:
         """Solve from ``x̂ = x0`` (absolute coordinates); only vectors are updated."""
@@ -139,6 +148,12 @@ class LQOCPSolver:
         x0 = np.asarray(x0, float).reshape(-1)
         if x0.shape != (L.nx,) or not np.all(np.isfinite(x0)):
             raise ModelError(f"x0 must be a finite vector of length {L.nx}, got {x0!r}")
+        if self.method not in SOLVERS:
+            sol = explicit_solution(lqa, x0, self.N, self.scheme, self.method, raise_on_failure)
+            if sol is not None:
+                return sol
+            if self._qp is None:
+                self._build()
         dx0 = x0 - lqa.x_bar
         c = None
         if self._x0_weight:
@@ -152,7 +167,7 @@ class LQOCPSolver:
         if status is Status.SOLVED and not np.all(np.isfinite(y)):
             status = Status.FAILED
         ok = status is Status.SOLVED
-        msg = f"{self.method}: {text} after {it} iterations" if ok else f"{self.method} failed: {text}"
+        msg = f"{self.solver}: {text} after {it} iterations" if ok else f"{self.solver} failed: {text}"
         if ok and not self.convexification.exact_always:
             ok, status, msg = self._check_cone(y, ok, status, msg)
         if not ok and raise_on_failure:
@@ -164,7 +179,7 @@ class LQOCPSolver:
         viol = cone_violation(self.lqa, self.layout, self.convexification.active_rows, y)
         if viol > 1e-6 * max(1.0, float(np.abs(y).max())):
             return False, Status.INEXACT, (
-                f"{self.method} solved the critical-cone convexification, but the rows "
+                f"{self.solver} solved the critical-cone convexification, but the rows "
                 f"{list(self.convexification.active_rows)} left their bounds (by {viol:.3g}): "
                 "the result is not the LQ-OCP's solution")
         return ok, status, msg
@@ -297,24 +312,32 @@ def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, *, method: Optional[s
     True
     """
     opts = lq_options(options, method, solver=solver, storage=storage, settings=settings)
-    if opts.method in ("riccati", "auto"):
-        try:
-            sol = riccati_solution(lqa, x0, N, scheme)
-        except NotConvexError:  # "auto": the active-set recursion may still apply
-            if opts.method == "riccati":
-                raise
-            sol = None
-        if sol is not None and (sol.success or opts.method == "riccati"):
-            if not sol.success and raise_on_failure:
-                raise SolverError(f"LQ-OCP (N={N}) of {lqa.name}: {sol.message}", sol.status)
-            return sol
-        from .active_set import active_set_solution
-
-        sol = active_set_solution(lqa, x0, N, scheme)
-        if sol.success:
-            return sol
-        opts = opts.replace(method="clarabel")
     return lq_solver(lqa, N, scheme, options=opts).solve(x0, raise_on_failure=raise_on_failure)
+
+
+def explicit_solution(lqa: LQApproximation, x0: np.ndarray, N: int, scheme: Scheme, method: str,
+                      raise_on_failure: bool = False) -> Optional[OCPSolution]:
+    """The recursions of ``method="riccati"`` / ``"auto"``: a certified solution, or None for the QP to take over.
+
+    ``"riccati"``: :func:`lqempc.riccati_solution` (its affine law), returned
+    even when it declines.  ``"auto"``: that, then the active-set recursion
+    (:func:`lqempc.active_set.active_set_solution`); None when both decline,
+    and Clarabel solves the QP.
+    """
+    try:
+        sol = riccati_solution(lqa, x0, N, scheme)
+    except NotConvexError:  # "auto": the active-set recursion may still apply
+        if method == "riccati":
+            raise
+        sol = None
+    if sol is not None and (sol.success or method == "riccati"):
+        if not sol.success and raise_on_failure:
+            raise SolverError(f"LQ-OCP (N={N}) of {lqa.name}: {sol.message}", sol.status)
+        return sol
+    from .active_set import active_set_solution  # cycle: active_set -> qp
+
+    sol = active_set_solution(lqa, x0, N, scheme)
+    return sol if sol.success else None
 
 
 @keyword_only("method")
@@ -338,8 +361,6 @@ def lq_solver(lqa: LQApproximation, N: int, scheme, *, method: Optional[str] = N
     N = check_horizon(N)
     s = as_scheme(scheme)
     opts = lq_options(options, method, storage=storage, settings=settings)
-    if opts.method not in SOLVERS:
-        raise ModelError(f"unknown method {opts.method!r} for a QP: expected one of {SOLVERS}")
     key = make_key("LQOCPSolver", N=N, scheme=s, options=opts)
     return cached(lqa, key, lambda: LQOCPSolver(lqa, N, s, method=opts.method, storage=opts.storage,
                                                 settings=opts.settings), "LQOCPSolver")

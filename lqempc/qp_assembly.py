@@ -82,6 +82,6 @@ def lq_solution(qp, y, mult, ok, status, msg, dt, it) -> OCPSolution:
                  + 0.5 * dX[-1] @ PN @ dX[-1] + pN @ dX[-1])
     return OCPSolution(
         x=dX + lqa.x_bar, u=dU + lqa.u_bar, lam=lam, mu=mu, cost=cost, success=ok,
-        status=status, message=msg, solver=qp.method, solve_time=dt, scheme=qp.scheme,
+        status=status, message=msg, solver=qp.solver, solve_time=dt, scheme=qp.scheme,
         terminal_multiplier=nu_t, u_terminal=None if duN is None else duN + lqa.u_bar, iterations=it,
     )

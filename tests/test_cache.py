@@ -58,7 +58,8 @@ def test_a_changed_steady_state_rebuilds(fresh, cstr, cstr_ss, what):
     assert lq.linearize(cstr, other) is not lq.linearize(cstr, cstr_ss)
 
 
-@pytest.mark.parametrize("change", [dict(method="clarabel"), dict(settings={"max_iter": 1234})])
+@pytest.mark.parametrize("change", [dict(method="clarabel"), dict(method="riccati"), dict(method="auto"),
+                                    dict(settings={"max_iter": 1234})])
 def test_a_changed_lq_option_rebuilds(fresh, cstr, cstr_ss, change):
     lqa = lq.linearize(cstr, cstr_ss)
     a = lq.lq_solver(lqa, 5, "ii", options=lq.LQOptions())
@@ -104,3 +105,17 @@ def test_sweep_worker_cache_is_keyed_by_lambda(fresh, cstr, cstr_ss):
     c = lq.stabilizing_horizon(cstr, "iii", X0, [2], steady_state=half, serial=True, quiet=True)
     assert b.deviation(2) == pytest.approx(c.deviation(2), rel=1e-9, abs=1e-12)
     assert abs(b.deviation(2) - a.deviation(2)) > 1e-3
+
+
+def test_the_affine_lq_law_is_keyed_by_its_data_horizon_and_scheme(fresh, cstr, cstr_ss):
+    from lqempc.riccati.affine import affine_law
+
+    lqa = lq.linearize(cstr, cstr_ss)
+    a = affine_law(lqa, 5, lq.Scheme.LINEAR_PENALTY)
+    assert affine_law(lqa, 5, lq.Scheme.LINEAR_PENALTY) is a
+    assert affine_law(lqa, 6, lq.Scheme.LINEAR_PENALTY) is not a
+    assert affine_law(lqa, 5, lq.Scheme.FREE) is not a
+    other = lq.linearize(cstr, dataclasses.replace(cstr_ss, lam=cstr_ss.lam * 0.5))
+    assert affine_law(other, 5, lq.Scheme.LINEAR_PENALTY) is not a
+    lq.clear_cache()
+    assert affine_law(lqa, 5, lq.Scheme.LINEAR_PENALTY) is not a

@@ -19,7 +19,7 @@ def test_min_time_closed_form_scalar():
 
 def test_reactor_line_is_reachable(cstr, cstr_ss):
     """On x_A + x_B = 1 the reactor reaches x̄ exactly in a few steps."""
-    S = MinTimeSolver(cstr, cstr_ss)
+    S = MinTimeSolver(cstr, steady_state=cstr_ss)
     r = S.min_time([0.3, 0.7], 30, 1e-6)
     assert r.N is not None and r.N <= 7
     assert r.distances[r.N] <= 1e-6 and (r.N - 1 not in r.distances or r.distances[r.N - 1] > 1e-6)
@@ -29,7 +29,7 @@ def test_reactor_off_line_depends_on_tolerance(cstr, cstr_ss):
     """x_A + x_B - 1 contracts by at most 0.8 per step (u <= 20), so from s_0 - 1 = -0.6
     the distance after N steps is at least 0.6·0.8^N / 2 (max norm): for tol = 1e-6
     that needs N > 55, hence None with N_max = 30; a loose tol gives a finite N."""
-    S = MinTimeSolver(cstr, cstr_ss)
+    S = MinTimeSolver(cstr, steady_state=cstr_ss)
     assert S.min_time([0.2, 0.2], 30, 1e-6).N is None
     d30 = S.distance(np.array([0.2, 0.2]), 30)[0]
     assert d30 >= 0.6 * 0.8 ** 30 / 2 * 0.99
@@ -38,7 +38,7 @@ def test_reactor_off_line_depends_on_tolerance(cstr, cstr_ss):
 
 
 def test_bisection_agrees_with_linear_scan(cstr, cstr_ss):
-    S = MinTimeSolver(cstr, cstr_ss)
+    S = MinTimeSolver(cstr, steady_state=cstr_ss)
     for x0 in ([1.0, 0.0], [0.6, 0.4], [0.5, 0.45]):
         res = S.min_time(x0, 20, 1e-3)
         scan = next((N for N in range(1, 21) if S.distance(np.asarray(x0), N)[0] <= 1e-3), None)
@@ -47,7 +47,7 @@ def test_bisection_agrees_with_linear_scan(cstr, cstr_ss):
 
 def test_bad_tolerance(cstr, cstr_ss):
     with pytest.raises(lq.ModelError, match="tol must be a positive number"):
-        lq.min_time_horizon(cstr, [0.3, 0.7], 10, cstr_ss, tol=0.0)
+        lq.min_time_horizon(cstr, [0.3, 0.7], 10, steady_state=cstr_ss, tol=0.0)
 
 
 def test_several_tolerances_share_their_distances():

@@ -225,3 +225,42 @@ def test_riccati_fast_path_of_scheme_i(cstr_lq, N):
     assert max_residual(res) < 1e-9
     off = lq.solve_lq_ocp(cstr_lq, [0.45, 0.5], N, "i", method="riccati")
     assert not off.success and off.status is lq.Status.INFEASIBLE and "x_N = x̄ not reachable" in off.message
+
+
+@pytest.mark.parametrize("scheme", ["ii", "iii"])
+@pytest.mark.parametrize("N", [1, 7, 25])
+def test_affine_law_equals_dense_kkt_at_random_states(lqex, lqex_ss, scheme, N):
+    """The precomputed affine law (riccati_solution's re-solve) against a dense KKT solve per state."""
+    lqa = lq.linearize(lqex, lqex_ss)
+    rng = np.random.default_rng(N)
+    for _ in range(4):
+        x0 = lqa.x_bar + 0.05 * rng.standard_normal(lqa.nx)
+        fast = lq.solve_lq_ocp(lqa, x0, N, scheme, method="riccati")
+        X, U, lam = direct_kkt(lqa, x0, N, scheme)
+        np.testing.assert_allclose(fast.x, X, atol=1e-9)
+        np.testing.assert_allclose(fast.u, U, atol=1e-9)
+        np.testing.assert_allclose(fast.lam, lam, atol=1e-7)
+        dZ = np.hstack([X[:-1] - lqa.x_bar, U - lqa.u_bar])
+        cost = sum(0.5 * z @ lqa.W @ z + lqa.w @ z for z in dZ)
+        if scheme == "iii":
+            cost += lqa.lam_bar @ (X[-1] - lqa.x_bar)
+        assert fast.cost == pytest.approx(cost, abs=1e-9)
+
+
+def test_lq_solver_auto_takes_the_recursions_then_clarabel(cstr_lq):
+    """method="auto" on LQOCPSolver: the affine law where no row is active, the active-set recursion or
+    Clarabel where one is; the QP is set up only when needed; every answer equals OSQP's."""
+    s = LQOCPSolver(cstr_lq, 10, "iii", method="auto")
+    assert s.convexification is None
+    inner = s.solve([0.46, 0.57])
+    assert inner.success and inner.solver == "riccati"
+    ref = LQOCPSolver(cstr_lq, 10, "iii", method="osqp")
+    np.testing.assert_allclose(inner.u, ref.solve([0.46, 0.57]).u, atol=1e-6)
+    edge = s.solve([0.0, 0.0])  # a state bound is active
+    qp = ref.solve([0.0, 0.0])
+    assert edge.success and edge.solver != "riccati" and qp.mu.max() > 1.0
+    np.testing.assert_allclose(edge.u, qp.u, atol=1e-6)
+    np.testing.assert_allclose(edge.mu, qp.mu, atol=1e-4)
+    only = LQOCPSolver(cstr_lq, 10, "iii", method="riccati")
+    declined = only.solve([0.0, 0.0])
+    assert not declined.success and declined.status is lq.Status.DECLINED and only.convexification is None

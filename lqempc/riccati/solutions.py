@@ -20,6 +20,7 @@ from ..problem import Scheme, as_scheme, check_horizon
 from ..results import Result
 from ..solution import OCPSolution
 from ..status import Status
+from .affine import affine_law, lq_cost
 from .nullspace import recursion_for
 
 __all__ = ["LQFeedback", "lq_feedback", "riccati_solution"]
@@ -157,14 +158,16 @@ def riccati_solution(lqa: LQApproximation, x0, N: int, scheme, *, tol: float = 1
                                success=False, status=status, message=f"riccati: {r.status}", solver="riccati",
                                solve_time=time.perf_counter() - t0, scheme=s)
         dX, dU, lam, nu_t = r.X - lqa.x_bar, r.U - lqa.u_bar, r.lam, r.nu
-        PN, pN = lqa.terminal_cost(s)
+        ok = _inactive(lqa, dX, dU, tol) and lqa.h_rows == 0
+        cost = lq_cost(lqa.W, lqa.w, *lqa.terminal_cost(s), dX, dU)
     else:
-        dX, dU, lam, PN, pN = _riccati_trajectory(lqa, x0, N, s)
-    ok = _inactive(lqa, dX, dU, tol) and lqa.h_rows == 0
-    W, w = lqa.W, lqa.w
-    dZ = np.hstack([dX[:-1], dU])
-    cost = float(0.5 * np.einsum("ki,ij,kj->", dZ, W, dZ) + (dZ @ w).sum() + 0.5 * dX[-1] @ PN @ dX[-1]
-                 + pN @ dX[-1])
+        law = affine_law(lqa, N, s)
+        if not law.strictly_convex:
+            _not_convex(lqa, N, s)
+        dx0 = x0 - lqa.x_bar
+        dX, dU, lam = law(dx0)
+        ok = lqa.h_rows == 0 and law.inactive(dx0, dX, dU, tol)
+        cost = law.cost(dX, dU)
     msg = ("riccati: solved, no inequality active" if ok else
            "riccati: an inequality is active (or the model has h); use method='osqp' or 'clarabel'")
     return OCPSolution(x=dX + lqa.x_bar, u=dU + lqa.u_bar, lam=lam, mu=np.zeros((N + 1, lqa.C.shape[0])),
@@ -188,26 +191,12 @@ def _inactive(lqa: LQApproximation, dX: np.ndarray, dU: np.ndarray, tol: float) 
     return bool(worst < 0 and np.all(np.isfinite(dX)) and np.all(np.isfinite(dU)))
 
 
-def _riccati_trajectory(lqa: LQApproximation, x0: np.ndarray, N: int, s: Scheme) -> tuple:
-    """Schemes (ii), (iii): the trajectory from the stage gains, the adjoints from the Euler–Lagrange equations."""
-    rr = recursion_for(lqa, N, s)
-    if not rr.strictly_convex:
-        from ..convexity import lq_ocp_convexity
-        from ..exceptions import NotConvexError
+def _not_convex(lqa: LQApproximation, N: int, s: Scheme) -> None:
+    """Raise :class:`~lqempc.exceptions.NotConvexError` with the exact convexity verdict."""
+    from ..convexity import lq_ocp_convexity
+    from ..exceptions import NotConvexError
 
-        raise NotConvexError(f"{lq_ocp_convexity(lqa, N, s).describe()}: no Riccati solution", Status.NOT_CONVEX)
-    nx, nu = lqa.nx, lqa.nu
-    dX, dU = np.zeros((N + 1, nx)), np.zeros((N, nu))
-    dX[0] = x0 - lqa.x_bar
-    for k, (K, kk) in enumerate(rr.gains):
-        dU[k] = K @ dX[k] + kk
-        dX[k + 1] = lqa.A @ dX[k] + lqa.B @ dU[k]
-    PN, pN = lqa.terminal_cost(s)
-    lam = np.zeros((N + 1, nx))
-    lam[N] = PN @ dX[N] + pN
-    for k in range(N - 1, -1, -1):
-        lam[k] = lqa.A.T @ lam[k + 1] + lqa.Q @ dX[k] + lqa.S @ dU[k] + lqa.q
-    return dX, dU, lam, PN, pN
+    raise NotConvexError(f"{lq_ocp_convexity(lqa, N, s).describe()}: no Riccati solution", Status.NOT_CONVEX)
 
 
 def _lq_newton(lqa: LQApproximation, N: int, scheme=Scheme.TERMINAL_EQUALITY):
