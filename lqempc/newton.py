@@ -162,9 +162,9 @@ class RiccatiNewton:
         W = self.initial_working_set(mu) if active is None else np.array(active, bool).copy()
         mu = np.where(W, np.asarray(mu, float), 0.0) if mu is not None and np.shape(mu) == (N + 1, ng) \
             else np.zeros((N + 1, ng))
-        total = 0
+        total, st0 = 0, None
         for _ in range(self.max_changes + 1):
-            r = self._newton(x0, X, U, lam, mu, nu, uN, W)
+            r = self._newton(x0, X, U, lam, mu, nu, uN, W, st0)
             if isinstance(r[0], str):
                 return NewtonResult(False, r[0], X, U, lam, float("nan"), total + r[1], nu)
             X, U, lam, mu, nu, st, its = r
@@ -174,16 +174,20 @@ class RiccatiNewton:
             g[N, 2 * self.prob.nx:] = -np.inf  # rows of the auxiliary u_N are checked apart
             tol_g = self.tol * max(1.0, float(np.max(np.abs(np.concatenate([self.ss.x, self.ss.u])))))
             if update_working_set(W, mu, g, tol_mu, tol_g):
+                mu_h = mu[:N, ng - self.prob.nh:].copy()
                 mu = np.where(W, mu, 0.0)
+                # the iterate is unchanged: its stage data stand unless a dropped row of h changes the Hessian
+                st0 = st if np.array_equal(mu_h, mu[:N, ng - self.prob.nh:]) else None
                 continue
             return converged(self, x0, X, U, lam, mu, nu, uN, W, st, total, tol_mu)
         return NewtonResult(False, "working set did not settle", X, U, lam, float("nan"), total, nu)
 
-    def _newton(self, x0, X, U, lam, mu, nu, uN, W):
-        """Newton steps on one working set: the converged iterate, or ``(reason, iterations)``."""
+    def _newton(self, x0, X, U, lam, mu, nu, uN, W, st0: Optional[Stages] = None):
+        """Newton steps on one working set: the converged iterate, or ``(reason, iterations)``;
+        ``st0``: the stage data at the start point, when already evaluated."""
         for it in range(self.max_iter + 1):
             try:  # a model outside its domain (an integrator, a log) fails here: decline, never raise
-                st = self._evaluate(X, U, lam, mu, uN)
+                st = st0 if it == 0 and st0 is not None else self._evaluate(X, U, lam, mu, uN)
             except RuntimeError as exc:
                 return f"evaluation failed ({str(exc).splitlines()[0][:120]})", it
             if not (np.all(np.isfinite(st.F)) and np.all(np.isfinite(st.H)) and np.all(np.isfinite(st.G))

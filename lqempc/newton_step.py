@@ -12,7 +12,7 @@ import numpy as np
 
 from .newton_stages import Stages
 from .problem import Scheme
-from .riccati.homogeneous import CompiledBackward, backward, backward_list
+from .riccati.homogeneous import CompiledBackward, CompiledForward, backward, backward_list
 from .stage_rows import RowSet, reduce_stage, row_multipliers
 
 __all__ = ["NewtonStep", "homogeneous", "stage_constraints", "reduced", "terminal_multiplier", "forward",
@@ -28,6 +28,7 @@ class NewtonStep:
         self.te = scheme is Scheme.TERMINAL_EQUALITY
         self.m = nx + 1 + (nx if self.te else 0)  # dimension of x̂
         self._compiled = None  # built on the first unconstrained step (False: the numpy recursion)
+        self._forward = None  # the compiled forward pass, beside it
 
     def _backward(self, Jt, Ht, Pt, Jr, Hr, red):
         if any(r is not None for r in red):
@@ -68,8 +69,13 @@ class NewtonStep:
             if nu_t is None:
                 return "x_N = x̄ not reachable"
             xh[nx + 1:] = nu_t
-        Xh, dU = forward(xh, Ks, Jr, red, m, self.nu)
-        lam = np.stack([Ps[k][:nx, :] @ Xh[k] for k in range(N + 1)])
+        if self._compiled and all(r is None for r in red):  # small unreduced stages: compiled, as the backward
+            if self._forward is None:
+                self._forward = CompiledForward(N, m, self.nu, nx)
+            Xh, dU, lam = self._forward(xh, Jt, np.asarray(Ks), np.asarray(Ps))
+        else:
+            Xh, dU = forward(xh, Ks, Jr, red, m, self.nu)
+            lam = np.stack([Ps[k][:nx, :] @ Xh[k] for k in range(N + 1)])
         mu = working_set_multipliers(self, cons, Jt, Ht, Ps, Xh, dU, lam) if W.any() else np.zeros((N + 1, self.rows.ng))
         if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(mu))):
             return "not finite"

@@ -100,7 +100,8 @@ class OCPSolution(Result):
 def shift_solution(sol: OCPSolution) -> OCPSolution:
     """Shift a solution one step for warm-starting the next closed-loop OCP.
 
-    ``x_1..x_N, x_N``, ``u_1..u_{N-1}, u_{N-1}`` and likewise the multipliers.
+    ``x_1..x_N, x_N``, ``u_1..u_{N-1}, u_{N-1}`` and likewise the multipliers, except that the
+    repeated ``u_{N-1}`` keeps the multipliers of its bounds (the input rows do not exist at ``k = N``).
 
     Examples
     --------
@@ -112,4 +113,11 @@ def shift_solution(sol: OCPSolution) -> OCPSolution:
     (True, (11, 2))
     """
     sh = lambda a: np.vstack([a[1:], a[-1:]])
-    return replace(sol, x=sh(sol.x), u=sh(sol.u), lam=sh(sol.lam), mu=sh(sol.mu))
+    mu = sh(sol.mu)
+    if mu.shape[0] >= 2:
+        # the repeated u_{N-1} keeps its bounds' multipliers: at k = N those rows do not exist, so the plain
+        # shift left the last stage's input rows out of the next working set (van de Vusse: every warm
+        # Newton–Riccati start then met a singular last pivot and declined)
+        nx, nu = sol.x.shape[1], sol.u.shape[1]
+        mu[-2, 2 * nx:2 * nx + 2 * nu] = sol.mu[-2, 2 * nx:2 * nx + 2 * nu]
+    return replace(sol, x=sh(sol.x), u=sh(sol.u), lam=sh(sol.lam), mu=mu)

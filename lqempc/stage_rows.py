@@ -86,14 +86,21 @@ def reduce_stage(Jt: np.ndarray, Ht: np.ndarray, E: np.ndarray, e: np.ndarray, m
     """
     nu = E.shape[1] - nx
     Ex, Eu = E[:, :nx], E[:, nx:]
-    U, sv, Vt = np.linalg.svd(Eu, full_matrices=True)
-    if sv.size < E.shape[0] or sv.size == 0 or sv.min() <= rtol * max(1.0, float(sv.max())):
-        return "active rows not independent through the inputs"
-    pinv = Vt[:sv.size].T @ (U.T / sv[:, None])  # E_u⁺ (nu × rows)
+    sel = _selection(Eu)
+    if sel is not None:  # bounds on single inputs, the usual case: no SVD needed
+        cols, signs, fixed = sel
+        pinv = np.zeros((nu, cols.size))
+        pinv[cols, np.arange(cols.size)] = 1.0 / signs
+        T = np.eye(nu)[:, ~fixed]
+    else:
+        U, sv, Vt = np.linalg.svd(Eu, full_matrices=True)
+        if sv.size < E.shape[0] or sv.size == 0 or sv.min() <= rtol * max(1.0, float(sv.max())):
+            return "active rows not independent through the inputs"
+        pinv = Vt[:sv.size].T @ (U.T / sv[:, None])  # E_u⁺ (nu × rows)
+        T = Vt[sv.size:].T  # nu × nv
     K0 = np.zeros((nu, m))
     K0[:, :nx] = -pinv @ Ex
     K0[:, nx] = -pinv @ e
-    T = Vt[sv.size:].T  # nu × nv
     nv = T.shape[1]
     Phi = np.zeros((m + nu, m + nv))
     Phi[:m, :m] = np.eye(m)
@@ -104,7 +111,25 @@ def reduce_stage(Jt: np.ndarray, Ht: np.ndarray, E: np.ndarray, e: np.ndarray, m
 
 def row_multipliers(Eu: np.ndarray, r_u: np.ndarray) -> np.ndarray:
     """Multipliers ``ν`` of a stage's rows from its input stationarity ``r_u + E_uᵀν = 0`` (least squares)."""
+    sel = _selection(Eu)
+    if sel is not None:  # rows of single-input bounds: the least-squares solution, read off
+        cols, signs, _ = sel
+        return -r_u[cols] / signs
     return np.linalg.lstsq(Eu.T, -r_u, rcond=None)[0]
+
+
+def _selection(Eu: np.ndarray):
+    """``(columns, signs, fixed inputs)`` when each row of ``E_u`` has one nonzero, in distinct columns (bounds on
+    single inputs, independent); else None."""
+    nz = Eu != 0
+    if Eu.shape[0] == 0 or not np.all(nz.sum(axis=1) == 1):
+        return None
+    cols = np.argmax(nz, axis=1)
+    fixed = np.zeros(Eu.shape[1], bool)
+    fixed[cols] = True
+    if int(fixed.sum()) != cols.size:
+        return None
+    return cols, Eu[np.arange(cols.size), cols], fixed
 
 
 def initial_working_set(rows: RowSet, N: int, mu, mu_bar: np.ndarray) -> np.ndarray:
@@ -124,15 +149,14 @@ def initial_working_set(rows: RowSet, N: int, mu, mu_bar: np.ndarray) -> np.ndar
 def update_working_set(W: np.ndarray, mu: np.ndarray, g: np.ndarray, tol_mu: float, tol_g: float) -> bool:
     """One change per stage, in place: drop the most negative multiplier, else add the most violated
     row; returns whether anything changed (``g``: every row's value, ``-inf`` where it does not exist)."""
-    changed = False
-    for k in range(W.shape[0]):
-        neg = np.where(W[k], mu[k], np.inf)
-        j = int(np.argmin(neg))
-        if neg[j] < -tol_mu:
-            W[k, j], changed = False, True
-            continue
-        viol = np.where(W[k], -np.inf, g[k])
-        j = int(np.argmax(viol))
-        if viol[j] > tol_g:
-            W[k, j], changed = True, True
-    return changed
+    # vectorised over the stages (a loop over them was a third of a warm reactor step)
+    stages = np.arange(W.shape[0])
+    neg = np.where(W, mu, np.inf)
+    jd = np.argmin(neg, axis=1)
+    drop = neg[stages, jd] < -tol_mu
+    viol = np.where(W, -np.inf, g)
+    ja = np.argmax(viol, axis=1)
+    add = ~drop & (viol[stages, ja] > tol_g)
+    W[stages[drop], jd[drop]] = False
+    W[stages[add], ja[add]] = True
+    return bool(drop.any() or add.any())

@@ -214,3 +214,34 @@ def test_no_convergence_is_a_failure_not_a_result():
     nw = RiccatiNewton(prob, 10, Scheme.LINEAR_PENALTY, ss, max_iter=0)
     r = nw.solve(np.array([0.3, 0.6]), np.tile(ss.x, (11, 1)), np.tile(ss.u, (10, 1)), None)
     assert not r.success and "no convergence" in r.status and np.isnan(r.cost)
+
+
+def test_working_set_update_equals_the_stage_by_stage_rule():
+    """update_working_set (vectorised) against the rule written stage by stage: drop the most negative
+    multiplier, else add the most violated row, one change per stage."""
+    from lqempc.stage_rows import update_working_set
+
+    def by_stage(W, mu, g, tm, tg):
+        changed = False
+        for k in range(W.shape[0]):
+            neg = np.where(W[k], mu[k], np.inf)
+            j = int(np.argmin(neg))
+            if neg[j] < -tm:
+                W[k, j], changed = False, True
+                continue
+            viol = np.where(W[k], -np.inf, g[k])
+            j = int(np.argmax(viol))
+            if viol[j] > tg:
+                W[k, j], changed = True, True
+        return changed
+
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        n, m = rng.integers(1, 8), rng.integers(1, 9)
+        W = rng.random((n, m)) < 0.4
+        mu = rng.standard_normal((n, m)) * (rng.random((n, m)) < 0.5)
+        g = rng.standard_normal((n, m))
+        g[rng.random((n, m)) < 0.2] = -np.inf
+        W1, W2 = W.copy(), W.copy()
+        assert by_stage(W1, mu, g, 0.1, 0.1) == update_working_set(W2, mu, g, 0.1, 0.1)
+        assert (W1 == W2).all()

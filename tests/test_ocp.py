@@ -230,8 +230,12 @@ def test_stagewise_derivatives_equal_casadis(model, scheme, dense, monkeypatch):
 
 
 def test_newton_retries_from_the_steady_state_when_the_warm_start_declines():
-    """van de Vusse, its input bound active: the shifted closed-loop guess has an indefinite reduced Hessian, so
-    Newton–Riccati declines from it; from the steady state it converges, to Ipopt's solution."""
+    """van de Vusse, its input bound active: a shifted guess whose last stage leaves that bound out of the
+    working set (the plain shift of every multiplier, as before shift_solution kept the repeated input's)
+    meets a singular last pivot, so Newton–Riccati declines from it; from the steady state it converges, to
+    Ipopt's solution.  With shift_solution's guess the warm start itself converges."""
+    import dataclasses
+
     prob = lq.models.van_de_vusse()
     ss = lq.solve_steady_state(prob, n_starts=2)
     sc = lq.linearize(prob, ss).scaling
@@ -241,11 +245,16 @@ def test_newton_retries_from_the_steady_state_when_the_warm_start_declines():
     retried = 0
     for _ in range(3):
         x = np.asarray(prob.f(x, sol.u[0]), float).ravel()
-        sol = solver.solve(x, warm_start=lq.shift_solution(sol))
+        prev = sol
+        plain = dataclasses.replace(lq.shift_solution(prev), mu=np.vstack([prev.mu[1:], prev.mu[-1:]]))
+        sol = solver.solve(x, warm_start=plain)
         ref = lq.solve_ocp(prob, x, 20, "iii", steady_state=ss, method="ipopt")
         assert sol.success and ref.success
         np.testing.assert_allclose((sol.u - ref.u) / sc.u, 0, atol=1e-5)
         assert sol.cost == pytest.approx(ref.cost, rel=1e-8)
         if sol.solver == "newton-riccati" and sol.attempts and sol.attempts[0].status is lq.Status.DECLINED:
             retried += 1
+        warm = solver.solve(x, warm_start=lq.shift_solution(prev))
+        assert warm.solver == "newton-riccati" and not warm.attempts
+        np.testing.assert_allclose((warm.u - ref.u) / sc.u, 0, atol=1e-5)
     assert retried >= 1

@@ -19,7 +19,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["backward", "backward_list", "CompiledBackward", "COMPILED_MAX", "NOT_PD"]
+__all__ = ["backward", "backward_list", "CompiledBackward", "CompiledForward", "COMPILED_MAX", "NOT_PD"]
 
 #: stages with ``dim x̂ + nu`` up to this run the backward recursion compiled (CompiledBackward)
 COMPILED_MAX = 8  # measured: compiled wins at 4 and 6 (nx = 2, 4), numpy from 10 on
@@ -119,3 +119,36 @@ class CompiledBackward:
                 return NOT_PD
         Ps = np.concatenate([Pa[::-1], PN[None]])  # P̂ symmetric: its transpose is itself
         return Ps, Ka[::-1].transpose(0, 2, 1)
+
+
+class CompiledForward:
+    """The forward pass of unreduced stages as one CasADi ``mapaccum``, beside :class:`CompiledBackward`.
+
+    ``v_k = K_k x̂_k``, ``x̂_{k+1} = Ĵ_k (x̂_k, v_k)`` and the adjoint part
+    ``P̂_k[:n_x] x̂_k``; in numpy each stage is three small products at a few
+    microseconds of call overhead each (a quarter of a warm reactor step).
+    """
+
+    def __init__(self, N: int, m: int, nu: int, nx: int):
+        xh, J, K, P = ca.SX.sym("xh", m), ca.SX.sym("J", m, m + nu), ca.SX.sym("K", nu, m), ca.SX.sym("P", m, m)
+        v = ca.mtimes(K, xh)
+        nxt = ca.mtimes(J, ca.vertcat(xh, v))
+        lam = ca.mtimes(P[:nx, :], xh)
+        self._F = ca.Function("riccati_forward_stage", [xh, J, K, P], [nxt, v, lam]).mapaccum("riccati_forward", N)
+        self._outs = (np.zeros((N, m)), np.zeros((N, nu)), np.zeros((N, nx)))
+        self._buf, self._trigger = self._F.buffer()
+        for j, a in enumerate(self._outs):
+            self._buf.set_res(j, memoryview(a))
+        self.nx = nx
+
+    def __call__(self, xh0: np.ndarray, Jt: np.ndarray, Ks: np.ndarray, Ps: np.ndarray):
+        """``(X̂ (N+1, m), V (N, nu), λ (N+1, nx))`` from ``x̂_0`` and the stage data."""
+        ins = [np.ascontiguousarray(xh0, float), np.ascontiguousarray(Jt.transpose(0, 2, 1)),
+               np.ascontiguousarray(Ks.transpose(0, 2, 1)), np.ascontiguousarray(Ps[:-1].transpose(0, 2, 1))]
+        for i, a in enumerate(ins):
+            self._buf.set_arg(i, memoryview(a))
+        self._trigger()
+        Xn, V, L = self._outs
+        Xh = np.vstack([xh0[None], Xn])
+        lam = np.vstack([L, (Ps[-1][:self.nx] @ Xh[-1])[None]])
+        return Xh, V.copy(), lam
