@@ -13,10 +13,10 @@ import numpy as np
 from .newton_stages import Stages
 from .problem import Scheme
 from .riccati.homogeneous import CompiledBackward, CompiledForward, backward, backward_list
-from .stage_rows import RowSet, reduce_stage, row_multipliers
+from .newton_rows import StageRows, homogeneous_rows, reduce_rows, row_costates
+from .stage_rows import RowSet, reduce_stage
 
-__all__ = ["NewtonStep", "homogeneous", "stage_constraints", "reduced", "terminal_multiplier", "forward",
-           "working_set_multipliers"]
+__all__ = ["NewtonStep", "homogeneous", "stage_constraints", "reduced", "terminal_multiplier", "forward"]
 
 
 class NewtonStep:
@@ -56,7 +56,9 @@ class NewtonStep:
         r = reduced(self, st, X, W)
         if isinstance(r, str):
             return r
-        Jt, Ht, Pt, Jr, Hr, red, cons = r
+        Jt, Ht, Pt, Jr, Hr, red, rows, C0 = r
+        if C0.shape[0] and self.te:
+            return "rows carried to x_0 in scheme (i)"
         back = self._backward(Jt, Ht, Pt, Jr, Hr, red)
         if isinstance(back, str):
             return back
@@ -69,6 +71,8 @@ class NewtonStep:
             if nu_t is None:
                 return "x_N = x̄ not reachable"
             xh[nx + 1:] = nu_t
+        if C0.shape[0] and np.abs(C0 @ xh).max() > 1e-9 * max(1.0, float(np.abs(C0).max())):
+            return "the working set's rows cannot all hold from x̂ (to first order)"
         if self._compiled and all(r is None for r in red):  # small unreduced stages: compiled, as the backward
             if self._forward is None:
                 self._forward = CompiledForward(N, m, self.nu, nx)
@@ -76,28 +80,13 @@ class NewtonStep:
         else:
             Xh, dU = forward(xh, Ks, Jr, red, m, self.nu)
             lam = np.stack([Ps[k][:nx, :] @ Xh[k] for k in range(N + 1)])
-        mu = working_set_multipliers(self, cons, Jt, Ht, Ps, Xh, dU, lam) if W.any() else np.zeros((N + 1, self.rows.ng))
+        if W.any():
+            mu, lam = row_costates(self, rows, Jt, Ht, Ps, Xh, dU, st)
+        else:
+            mu = np.zeros((N + 1, self.rows.ng))
         if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(mu))):
             return "not finite"
         return Xh[:, :nx], dU, lam, mu, nu_t
-
-
-def working_set_multipliers(step: "NewtonStep", cons, Jt, Ht, Ps, Xh, dU, lam) -> np.ndarray:
-    """``μ`` of the working set from each stage's input stationarity; adjoints of state rows updated."""
-    nx, N, m = step.nx, step.N, step.m
-    mu = np.zeros((N + 1, step.rows.ng))
-    for k, cs in enumerate(cons):
-        if cs is None:
-            continue
-        E, e, own, nxt, Gn, scale = cs
-        zh = np.concatenate([Xh[k], dU[k]])
-        r_u = (Ht[k] @ zh + Jt[k].T @ (Ps[k + 1] @ Xh[k + 1]))[m:]
-        nu_k = row_multipliers(E[:, nx:], r_u) / scale  # the multipliers of the unscaled rows
-        mu[k, own] = nu_k[:own.size]
-        mu[k + 1, nxt] = nu_k[own.size:]
-        if nxt.size:  # the costate of the formulation with the state rows at their own stage
-            lam[k + 1] += Gn.T @ nu_k[own.size:]
-    return mu
 
 
 def homogeneous(step: "NewtonStep", X, st: Stages):
@@ -143,18 +132,37 @@ def stage_constraints(step: "NewtonStep", st: Stages, W: np.ndarray, c: np.ndarr
     return out
 
 def reduced(step: "NewtonStep", st: Stages, X, W: np.ndarray):
-    """The stage data with working-set rows eliminated: ``(Jt, Ht, Pt, Jr, Hr, red, cons)`` or a reason."""
+    """The stage data with working-set rows eliminated: ``(Jt, Ht, Pt, Jr, Hr, red, rows, C_0)`` or a reason.
+
+    Backward over the stages: rows a stage's inputs cannot hold are carried to
+    the stage before (:mod:`lqempc.newton_rows`); ``C_0`` is what reaches the
+    fixed ``x_0``, a condition ``C_0 x̂_0 = 0``."""
     Jt, Ht, Pt, c = homogeneous(step, X, st)
     cons = stage_constraints(step, st, W, c) if W.any() else [None] * step.N
-    Jr, Hr, red = list(Jt), list(Ht), [None] * step.N
-    for k, cs in enumerate(cons):
-        if cs is None:
+    m, nx = step.m, step.nx
+    Jr, Hr, red, rows = list(Jt), list(Ht), [None] * step.N, [None] * step.N
+    carry = np.zeros((0, m))
+    for k in range(step.N - 1, -1, -1):
+        cs = cons[k]
+        if cs is None and not carry.shape[0]:
             continue
-        r = reduce_stage(Jt[k], Ht[k], cs[0], cs[1], step.m, step.nx)
-        if isinstance(r, str):
-            return f"{r} (stage {k})"
-        Jr[k], Hr[k], red[k] = r[0], r[1], (r[2], r[3])
-    return Jt, Ht, Pt, Jr, Hr, red, cons
+        E, e, own, nxt, Gn, scale = cs if cs is not None else (
+            np.zeros((0, nx + step.nu)), np.zeros(0), np.zeros(0, int), np.zeros(0, int), np.zeros((0, nx)),
+            np.zeros(0))
+        r = reduce_stage(Jt[k], Ht[k], E, e, m, nx) if not carry.shape[0] and E.shape[0] else "carry"
+        if not isinstance(r, str):
+            Jr[k], Hr[k], red[k] = r[0], r[1], (r[2], r[3])
+            rows[k] = StageRows(homogeneous_rows(E, e, m, nx), scale, own, nxt, Gn, 0, r[4],
+                                np.zeros((E.shape[0], 0)), np.zeros((0, m)))
+            carry = np.zeros((0, m))
+            continue
+        Fc = carry @ Jt[k]
+        sc = np.maximum(np.abs(Fc).max(axis=1, initial=0.0), 1e-300)
+        F = np.vstack([homogeneous_rows(E, e, m, nx), Fc / sc[:, None]])
+        Jr[k], Hr[k], K0, T, pinv, U2, carry = reduce_rows(Jt[k], Ht[k], F, m)
+        red[k] = (K0, T)
+        rows[k] = StageRows(F, np.concatenate([scale, sc]), own, nxt, Gn, Fc.shape[0], pinv, U2, carry)
+    return Jt, Ht, Pt, Jr, Hr, red, rows, carry
 
 
 def terminal_multiplier(P0: np.ndarray, xh: np.ndarray, nx: int):

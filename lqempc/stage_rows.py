@@ -14,8 +14,9 @@ of stage ``k`` and ``E_{k,u}`` of full row rank, the inputs are parametrised as
 ``δu_k = K^0_k x̂_k + T_k v_k`` (``T_k`` a basis of ``ker E_{k,u}``), which
 :func:`reduce_stage` applies to the stage's homogeneous Jacobian and Hessian:
 the recursion then runs in ``(x̂_k, v_k)``, and its pivots are those of the
-reduced Hessian on the face.  The multipliers of the rows follow from the
-input stationarity of the full stage (:func:`row_multipliers`).
+reduced Hessian on the face.  Where ``E_{k,u}`` has not full row rank, the
+rows the inputs cannot hold are carried to the stage before
+(:mod:`lqempc.newton_rows`), which also recovers every row's multiplier.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RowSet", "reduce_stage", "row_multipliers", "initial_working_set", "update_working_set"]
+__all__ = ["RowSet", "reduce_stage", "initial_working_set", "update_working_set"]
 
 
 @dataclass
@@ -82,7 +83,7 @@ def reduce_stage(Jt: np.ndarray, Ht: np.ndarray, E: np.ndarray, e: np.ndarray, m
 
     ``E`` (rows × nz) and ``e`` are the stage's rows ``E δz + e = 0`` in the
     deviations ``δz = (δx, δu)``; ``x̂ = (δx, 1, …)`` has ``m`` entries.
-    Returns ``(Ĵ_r, Ĥ_r, K⁰, T)``.
+    Returns ``(Ĵ_r, Ĥ_r, K⁰, T, E_u⁺)``.
     """
     nu = E.shape[1] - nx
     Ex, Eu = E[:, :nx], E[:, nx:]
@@ -106,16 +107,7 @@ def reduce_stage(Jt: np.ndarray, Ht: np.ndarray, E: np.ndarray, e: np.ndarray, m
     Phi[:m, :m] = np.eye(m)
     Phi[m:, :m] = K0
     Phi[m:, m:] = T
-    return Jt @ Phi, Phi.T @ Ht @ Phi, K0, T
-
-
-def row_multipliers(Eu: np.ndarray, r_u: np.ndarray) -> np.ndarray:
-    """Multipliers ``ν`` of a stage's rows from its input stationarity ``r_u + E_uᵀν = 0`` (least squares)."""
-    sel = _selection(Eu)
-    if sel is not None:  # rows of single-input bounds: the least-squares solution, read off
-        cols, signs, _ = sel
-        return -r_u[cols] / signs
-    return np.linalg.lstsq(Eu.T, -r_u, rcond=None)[0]
+    return Jt @ Phi, Phi.T @ Ht @ Phi, K0, T, pinv
 
 
 def _selection(Eu: np.ndarray):

@@ -245,3 +245,77 @@ def test_working_set_update_equals_the_stage_by_stage_rule():
         W1, W2 = W.copy(), W.copy()
         assert by_stage(W1, mu, g, 0.1, 0.1) == update_working_set(W2, mu, g, 0.1, 0.1)
         assert (W1 == W2).all()
+
+
+def test_rows_carried_back_equal_the_dense_kkt_step():
+    """The jacketed CSTR's solution holds three rows at one stage (the feed at its bound, the jacket's h, and
+    T <= T_max at the next stage) on two inputs: the step carries the remainder to the earlier stages.  Its
+    primal step, adjoints and the rows' multipliers against the dense KKT system of the same step with the
+    working set's rows as equalities at their own stages (written here in SX, solved densely)."""
+    prob = lq.models.jacketed_cstr()
+    ss = lq.solve_steady_state(prob, n_starts=2)
+    sc = lq.linearize(prob, ss).scaling
+    x0 = np.clip(ss.x + 0.05 * sc.x * np.array([1.0, -1.0]), prob.x_lb, prob.x_ub)
+    N = 20
+    ref = lq.solve_ocp(prob, x0, N, "iii", steady_state=ss, method="ipopt")
+    assert ref.success
+    nw = RiccatiNewton(prob, N, Scheme.LINEAR_PENALTY, ss)
+    W = nw.initial_working_set(ref.mu)
+    from lqempc.newton_step import reduced
+
+    rng = np.random.default_rng(3)
+    X = ref.x + 1e-4 * rng.standard_normal(ref.x.shape) * sc.x
+    X[0] = x0
+    U = ref.u + 1e-4 * rng.standard_normal(ref.u.shape) * sc.u
+    lam, mu = ref.lam, np.where(W, ref.mu, 0.0)
+    st = nw._evaluate(X, U, lam, mu, None)
+    rows = reduced(nw.step, st, X, W.copy())[6]
+    assert any(r is not None and r.n_carried for r in rows)  # rows are carried back here
+    step = nw.step(x0, X, st, W.copy())
+    assert not isinstance(step, str), step
+    dX, dU, lam_new, mu_new, _ = step
+    # the dense KKT system: dynamics and the working set's rows as equalities
+    nx, nu = prob.nx, prob.nu
+    Xs = [ca.SX.sym(f"x{k}", nx) for k in range(N + 1)]
+    Us = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
+    w = ca.vertcat(*Xs, *Us)
+    J = sum(prob.ell(Xs[k], Us[k]) for k in range(N)) + ca.dot(ss.lam, Xs[N])
+    eqs = [x0 - Xs[0]] + [prob.f(Xs[k], Us[k]) - Xs[k + 1] for k in range(N)]
+    act = [(k, j) for k in range(N + 1) for j in np.nonzero(W[k])[0]]
+    rows_g = [prob.g(Xs[k], Us[k] if k < N else ss.u)[int(j)] for k, j in act]
+    g = ca.vertcat(*eqs, *rows_g)
+    ld = ca.SX.sym("ld", g.shape[0])
+    F = ca.Function("kkt", [w, ld], [ca.hessian(J + ca.dot(ld, g), w)[0], ca.gradient(J, w), g, ca.jacobian(g, w)])
+    wv = np.concatenate([X.ravel(), U.ravel()])
+    duals = np.concatenate([lam.ravel(), [mu[k, j] for k, j in act]])
+    H, gJ, gv, Jg = (np.asarray(v.full()) for v in F(wv, duals))
+    n, m = wv.size, gv.size
+    K = np.block([[H, Jg.T], [Jg, np.zeros((m, m))]])
+    sol = np.linalg.solve(K, -np.concatenate([gJ.ravel(), gv.ravel()]))
+    dw, dual = sol[:n], sol[n:]
+    np.testing.assert_allclose(dX, dw[:(N + 1) * nx].reshape(N + 1, nx), atol=1e-8 * np.abs(dw).max() + 1e-12,
+                               rtol=1e-6)
+    np.testing.assert_allclose(dU / sc.u, dw[(N + 1) * nx:].reshape(N, nu) / sc.u, atol=1e-8)
+    lam_d = dual[:(N + 1) * nx].reshape(N + 1, nx)
+    np.testing.assert_allclose(lam_new, lam_d, rtol=1e-6, atol=1e-9 * np.abs(lam_d).max())
+    mu_d = dual[(N + 1) * nx:]
+    np.testing.assert_allclose([mu_new[k, j] for k, j in act], mu_d, rtol=1e-6, atol=1e-9 * np.abs(mu_d).max())
+
+
+def test_the_jacketed_cstr_solution_is_polished_through_carried_rows():
+    """Ipopt's solution of the jacketed CSTR (its degenerate stage included) is polished to a certified KKT point
+    by Newton–Riccati steps on its active set; the polished point equals Ipopt's and solves the Euler–Lagrange
+    equations."""
+    from lqempc.euler_lagrange import euler_lagrange_residuals, max_residual
+
+    prob = lq.models.jacketed_cstr()
+    ss = lq.solve_steady_state(prob, n_starts=2)
+    sc = lq.linearize(prob, ss).scaling
+    x0 = np.clip(ss.x + 0.05 * sc.x * np.array([1.0, -1.0]), prob.x_lb, prob.x_ub)
+    sol = lq.solve_ocp(prob, x0, 20, "iii", steady_state=ss)
+    ref = lq.solve_ocp(prob, x0, 20, "iii", steady_state=ss, method="ipopt")
+    assert sol.success and "polished by newton-riccati" in sol.message
+    np.testing.assert_allclose((sol.u - ref.u) / sc.u, 0, atol=1e-5)
+    assert sol.cost == pytest.approx(ref.cost, rel=1e-8)
+    res = euler_lagrange_residuals(prob, sol, "iii", x0, x_bar=ss.x, lam_bar=ss.lam)
+    assert max_residual(res) < 1e-8

@@ -1,0 +1,111 @@
+r"""The working set's rows in the Newton–Riccati recursion, with rows carried back to earlier stages.
+
+A stage's rows act on its inputs ``u_k`` and on ``x̂_k = (δx_k, 1, (ν))``:
+``F_k (x̂_k, u_k) = 0``.  They are the stage's own rows (input bounds, ``h``),
+the next stage's state rows through the dynamics, and the rows carried back
+from the next stage.  When ``F_u`` has full row rank the inputs hold them all
+(:mod:`lqempc.stage_rows`).  When it does not, the SVD
+:math:`F_u = U_1 \Sigma_1 V_1^\top` splits them: :math:`U_1^\top F` is held by
+the inputs, :math:`\delta u = -F_u^+ F_{\hat x}\hat x + V_2 v`, and the rest,
+:math:`C_k \hat x_k = U_2^\top F_{\hat x} \hat x_k = 0`, is a condition on the
+state, carried to stage ``k-1`` as :math:`C_k \hat J_{k-1}(\hat x_{k-1}, u_{k-1}) = 0`
+(the constraint propagation of Laine & Tomlin, "Efficient computation of
+feedback control for equality-constrained LQR", ICRA 2019, here in the
+homogeneous coordinates of the Newton step).  A condition that reaches
+``x_0``, which is fixed, must hold there.  This is what the jacketed CSTR
+needs: with ``T_k = T_max`` and the jacket's ``h`` active at every stage and
+the feed at its bound at one, three rows act on two inputs, and the
+remainder is a condition on ``(C_A, T)`` that the earlier stages meet.
+
+Multipliers.  The input stationarity of stage ``k``, ``r_u + F_u^\top ν_F = 0``,
+fixes ``ν_F`` up to :math:`U_2 η_k`, and ``η_k`` is the multiplier of the
+carried rows at stage ``k-1``: a forward sweep assigns every row its
+multiplier (``η_0 = 0``: at the fixed ``x_0`` it is free).  The adjoints then
+follow the linearised Euler–Lagrange equations
+:math:`\lambda_k = A_k^\top \lambda_{k+1} + (\hat H_k \hat z_k)_x + G_{x,k}^\top \mu_k`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+__all__ = ["StageRows", "homogeneous_rows", "reduce_rows", "row_costates"]
+
+
+@dataclass
+class StageRows:
+    """One stage's rows and their reduction: ``F`` (scaled), the input map and the remainder."""
+
+    F: np.ndarray            # rows × (m + nu), each row scaled to max |·| = 1
+    scale: np.ndarray        # the rows' scales: F = F_unscaled / scale
+    own: np.ndarray          # indices (in g) of the stage's own rows
+    nxt: np.ndarray          # indices of the next stage's state rows
+    Gn: np.ndarray           # their state Jacobian at k+1 (rows × nx)
+    n_carried: int           # rows carried in from stage k+1 (last in F)
+    pinv: np.ndarray         # F_u⁺ (nu × rows)
+    U2: np.ndarray           # rows × q: the directions carried back
+    C: np.ndarray            # q × m: the remainder, a condition on x̂_k
+
+
+def homogeneous_rows(E: np.ndarray, e: np.ndarray, m: int, nx: int) -> np.ndarray:
+    """``(E δz + e)`` as rows over ``(x̂, u)``: ``[E_x, e, 0, E_u]``."""
+    F = np.zeros((E.shape[0], m + E.shape[1] - nx))
+    F[:, :nx], F[:, nx], F[:, m:] = E[:, :nx], e, E[:, nx:]
+    return F
+
+
+def reduce_rows(Jt: np.ndarray, Ht: np.ndarray, F: np.ndarray, m: int, rtol: float = 1e-10):
+    """``(Ĵ_r, Ĥ_r, K⁰, T, F_u⁺, U₂, C)`` of a stage with rows ``F``: inputs ``δu = K⁰x̂ + Tv``, remainder ``C x̂ = 0``."""
+    Fx, Fu = F[:, :m], F[:, m:]
+    nu = Fu.shape[1]
+    U, sv, Vt = np.linalg.svd(Fu, full_matrices=True)
+    r = int(np.sum(sv > rtol * max(1.0, float(sv.max(initial=0.0)))))
+    pinv = Vt[:r].T @ (U[:, :r].T / sv[:r, None])  # F_u⁺ (nu × rows)
+    K0 = -pinv @ Fx
+    T = Vt[r:].T  # nu × (nu - r)
+    U2 = U[:, r:]
+    Phi = np.zeros((m + nu, m + T.shape[1]))
+    Phi[:m, :m] = np.eye(m)
+    Phi[m:, :m] = K0
+    Phi[m:, m:] = T
+    return Jt @ Phi, Phi.T @ Ht @ Phi, K0, T, pinv, U2, U2.T @ Fx
+
+
+def row_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> Optional[tuple]:
+    """``(μ, λ)`` of the step: the forward sweep of the rows' multipliers, then the Euler–Lagrange adjoints."""
+    nx, N, m = step.nx, step.N, step.m
+    mu = np.zeros((N + 1, step.rows.ng))
+    eta = np.zeros(0)  # the multipliers of stage k's remainder (η_0 = 0 at the fixed x_0)
+    for k in range(N):
+        sr = rows[k]
+        if sr is None:
+            eta = np.zeros(0)
+            continue
+        zh = np.concatenate([Xh[k], dU[k]])
+        r_u = (Ht[k] @ zh + Jt[k].T @ (Ps[k + 1] @ Xh[k + 1]))[m:]
+        nuF = -sr.pinv.T @ r_u + (sr.U2 @ eta if eta.size else 0.0)
+        n_own, n_nxt = sr.own.size, sr.nxt.size
+        unscaled = nuF[:n_own + n_nxt] / sr.scale[:n_own + n_nxt]
+        mu[k, sr.own] = unscaled[:n_own]
+        mu[k + 1, sr.nxt] = unscaled[n_own:]
+        eta = nuF[n_own + n_nxt:] / sr.scale[n_own + n_nxt:] if sr.n_carried else np.zeros(0)
+    lam = np.zeros((N + 1, nx))
+    lam[N] = Ps[N][:nx] @ Xh[N] + _state_rows_x(step, N, mu, st).T @ mu[N][_rows_at(step, N, mu)]
+    for k in range(N - 1, -1, -1):
+        zh = np.concatenate([Xh[k], dU[k]])
+        idx = _rows_at(step, k, mu)
+        lam[k] = Jt[k][:nx, :nx].T @ lam[k + 1] + (Ht[k] @ zh)[:nx] + \
+            step.rows.jacobian(idx, st.hz_at(k, N))[:, :nx].T @ mu[k, idx]
+    return mu, lam
+
+
+def _rows_at(step, k: int, mu: np.ndarray) -> np.ndarray:
+    return np.nonzero(mu[k])[0]
+
+
+def _state_rows_x(step, k: int, mu: np.ndarray, st) -> np.ndarray:
+    idx = _rows_at(step, k, mu)
+    return step.rows.jacobian(idx, st.hz_at(k, step.N))[:, :step.nx]
