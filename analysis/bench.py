@@ -453,7 +453,7 @@ def bench_peers(repeats: int, N: int = 20, steps: int = 30) -> None:
     """Closed-loop steps of scheme (iii) side by side: lqempc, plain Ipopt and FATROP on the same NLP."""
     print(f"\nPeers: scheme (iii), N = {N}, warm-started closed loops of {steps} steps, median step time")
     print(f"{'model':>36} {'lqempc [ms]':>12} {'Ipopt [ms]':>11} {'FATROP [ms]':>12} {'vs Ipopt':>9} "
-          f"{'vs FATROP':>10} {'max|Δu|/range':>14} {'Δcost rel':>10} {'lqempc paths':>24}")
+          f"{'vs FATROP':>10} {'max|Δu|/range':>14} {'Δcost rel':>10} {'Δclosed loop':>14} {'lqempc paths':>24}")
     for label, make, _ in _peer_rows():
         prob = make()
         ss = lq.solve_steady_state(prob, n_starts=2)
@@ -465,7 +465,7 @@ def bench_peers(repeats: int, N: int = 20, steps: int = 30) -> None:
             for _ in range(max(1, repeats // 5)):
                 solver = _StagewisePeer(prob, N, ss, name) if name != "lqempc" else \
                     lq.OCPSolver(prob, N, "iii", steady_state=ss)
-                x, guess, ts, us, cs, paths = x0.copy(), None, [], [], [], {}
+                x, guess, ts, us, cs, paths, realised = x0.copy(), None, [], [], [], {}, 0.0
                 for _ in range(steps):
                     if name == "lqempc":
                         sol = solver.solve(x, warm_start=guess)
@@ -475,17 +475,21 @@ def bench_peers(repeats: int, N: int = 20, steps: int = 30) -> None:
                     else:
                         u, c, dt, ok = solver.step(x)
                     ts.append(dt); us.append(u); cs.append(c)
+                    realised += float(prob.ell(x, u))
                     x = np.asarray(prob.f(x, u), float).ravel()
                 med = statistics.median(ts)
                 if best is None or med < best[0]:
-                    best = (med, np.array(us), np.array(cs), paths)
+                    best = (med, np.array(us), np.array(cs), paths, realised)
             runs[name] = best
         ti, tf, tl = runs["ipopt"][0], runs["fatrop"][0], runs["lqempc"][0]
         du = float(np.max(np.abs(runs["lqempc"][1] - runs["ipopt"][1]) / sc.u))
         dc = float(np.max(np.abs(runs["lqempc"][2] - runs["ipopt"][2]) / np.maximum(1.0, np.abs(runs["ipopt"][2]))))
         paths = ", ".join(f"{k} {v}" for k, v in runs["lqempc"][3].items())
+        # the closed loops' own economic cost over the steps applied: where the OCPs end at different local
+        # minima (the evaporator), which closed loop earns more
+        dr = (runs["lqempc"][4] - runs["ipopt"][4]) / max(1.0, abs(runs["ipopt"][4]))
         print(f"{label:>36} {1e3 * tl:>12.2f} {1e3 * ti:>11.2f} {1e3 * tf:>12.2f} {ti / tl:>9.1f} {tf / tl:>10.2f} "
-              f"{du:>14.1e} {dc:>10.1e} {paths:>24}", flush=True)
+              f"{du:>14.1e} {dc:>10.1e} {dr:>+14.1e} {paths:>24}", flush=True)
 
 
 def main() -> None:

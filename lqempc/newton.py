@@ -190,8 +190,9 @@ class RiccatiNewton:
                 st = st0 if it == 0 and st0 is not None else self._evaluate(X, U, lam, mu, uN)
             except RuntimeError as exc:
                 return f"evaluation failed ({str(exc).splitlines()[0][:120]})", it
-            if not (np.all(np.isfinite(st.F)) and np.all(np.isfinite(st.H)) and np.all(np.isfinite(st.G))
-                    and np.all(np.isfinite(lam))):
+            with np.errstate(over="ignore", invalid="ignore"):  # one sum: NaN or inf anywhere shows in it
+                finite = np.isfinite(float(st.F.sum() + st.H.sum() + st.G.sum() + lam.sum()))
+            if not finite:
                 return "not finite", it
             pr, du = kkt_residuals(self, x0, X, lam, mu, nu, st, W)
             if pr <= self.tol and du <= self.tol:

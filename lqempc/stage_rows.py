@@ -50,14 +50,21 @@ class RowSet:
     def values(self, X, U, h, hN, xlb, xub, ulb, uub) -> np.ndarray:
         """``g`` at every stage ``(N+1, ng)``; rows that do not exist there (state rows at ``k = 0``,
         input rows at ``k = N``) are ``-inf``."""
-        N = U.shape[0]
-        gx = np.hstack([X - xub, xlb - X])
-        gu = np.vstack([np.hstack([U - uub, ulb - U]), np.full((1, 2 * self.nu), -np.inf)])
-        gh = np.vstack([h, hN.reshape(1, -1)]) if self.nh else np.zeros((N + 1, 0))
-        gv = np.hstack([gx, gu, gh])
-        gv[0, :2 * self.nx] = -np.inf
-        with np.errstate(invalid="ignore"):
-            return np.where(np.isfinite(gv) | (gv == -np.inf), gv, -np.inf)
+        N, nx, nu = U.shape[0], self.nx, self.nu
+        gv = np.empty((N + 1, self.ng))  # filled in place: the stacked version cost a tenth of a reactor step
+        np.subtract(X, xub, out=gv[:, :nx])
+        np.subtract(xlb, X, out=gv[:, nx:2 * nx])
+        np.subtract(U, uub, out=gv[:N, 2 * nx:2 * nx + nu])
+        np.subtract(ulb, U, out=gv[:N, 2 * nx + nu:2 * nx + 2 * nu])
+        gv[N, 2 * nx:2 * nx + 2 * nu] = -np.inf
+        if self.nh:
+            gv[:N, 2 * nx + 2 * nu:] = h
+            gv[N, 2 * nx + 2 * nu:] = hN
+        gv[0, :2 * nx] = -np.inf
+        bad = ~np.isfinite(gv)  # +inf or NaN (an unbounded side met by an infinite value): no row
+        if bad.any():
+            gv[bad] = -np.inf
+        return gv
 
     def jacobian(self, rows: np.ndarray, hz: np.ndarray) -> np.ndarray:
         """``∂g_j/∂z`` of the given rows at one stage (``hz``: ``∂h/∂z`` there, ``(nh, nz)``)."""
