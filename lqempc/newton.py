@@ -38,6 +38,7 @@ import numpy as np
 from .newton_stages import StageModel, Stages
 from .newton_step import NewtonStep
 from .problem import EconomicOCP, Scheme
+from .scaling import variable_scales
 from .stage_rows import initial_working_set, update_working_set
 from .steady_state import SteadyState
 
@@ -136,6 +137,7 @@ class RiccatiNewton:
         self.stages = StageModel(prob, N)
         self.rows = self.stages.rows
         self.qN = steady_state.lam.copy() if scheme is Scheme.LINEAR_PENALTY else np.zeros(prob.nx)
+        self.row_scale = row_scales(prob, steady_state, self.stages)
         self.step = NewtonStep(prob.nx, prob.nu, N, scheme, steady_state.x, self.qN, self.rows)
 
     def terminal_u(self, uN: Optional[np.ndarray]) -> np.ndarray:
@@ -146,7 +148,7 @@ class RiccatiNewton:
 
     def initial_working_set(self, mu: Optional[np.ndarray]) -> np.ndarray:
         """Rows with a multiplier in ``mu`` (a warm start), else the steady state's active rows at every stage."""
-        return initial_working_set(self.rows, self.N, mu, self.ss.mu)
+        return initial_working_set(self.rows, self.N, mu, self.ss.mu, self.row_scale)
 
     def solve(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, lam: Optional[np.ndarray],
               uN: Optional[np.ndarray] = None, nu: Optional[np.ndarray] = None, mu: Optional[np.ndarray] = None,
@@ -246,3 +248,16 @@ def converged(nw: "RiccatiNewton", x0, X, U, lam, mu, nu, uN, W, st: Stages, tot
                                 float("nan"), total, nu)
     cost = st.cost + float(nw.qN @ X[-1])
     return NewtonResult(True, "converged", X, U, lam, cost, total, nu, uT, np.maximum(mu, 0.0), W)
+
+
+def row_scales(prob: EconomicOCP, ss: SteadyState, stages: StageModel) -> np.ndarray:
+    """Each row's scale ``max_i |∂g_j/∂z_i| s_i`` at the steady state (:func:`lqempc.scaling.scaling_of`)."""
+    lo, hi = prob.sample_bounds
+    sz, _ = variable_scales(np.concatenate([prob.x_lb, prob.u_lb]), np.concatenate([prob.x_ub, prob.u_ub]),
+                            lo, hi, np.concatenate([ss.x, ss.u]))
+    nx, nu = prob.nx, prob.nu
+    s = np.concatenate([sz[:nx], sz[:nx], sz[nx:], sz[nx:], np.ones(prob.nh)])
+    if prob.nh:
+        hz = np.asarray(stages.h(ss.x, ss.u)[1], float)
+        s[2 * nx + 2 * nu:] = np.max(np.abs(hz) * sz, axis=1)
+    return np.where(s > 0, s, 1.0)

@@ -131,15 +131,25 @@ def _selection(Eu: np.ndarray):
     return cols, Eu[np.arange(cols.size), cols], fixed
 
 
-def initial_working_set(rows: RowSet, N: int, mu, mu_bar: np.ndarray) -> np.ndarray:
+def initial_working_set(rows: RowSet, N: int, mu, mu_bar: np.ndarray, row_scale: "np.ndarray | None" = None) -> np.ndarray:
     """Rows with a multiplier in ``mu`` (a warm start, ``(N+1, ng)``), else the steady state's active
     rows (``μ̄``) at every stage; never state rows at ``k = 0`` (``x_0`` is fixed) nor the auxiliary
-    ``u_N``'s rows at ``k = N`` (checked apart)."""
+    ``u_N``'s rows at ``k = N`` (checked apart).
+
+    A multiplier counts when ``μ_j s_j > 10⁻⁶ max(μ s)``, ``s_j`` the row's scale
+    (:mod:`lqempc.scaling`): in units-free terms, so that an input measured in kJ/h
+    instead of MJ/h does not leave its bound out (van de Vusse, both inputs at
+    their bounds: the heat input's multiplier, 3·10⁻⁷ per kJ/h, fell below the
+    former threshold ``10⁻⁶ max(1, max μ)``, and Newton–Riccati declined every
+    polish and warm start of the closed loop of scheme (ii))."""
     nx = rows.nx
+    s = np.ones(rows.ng) if row_scale is None else np.asarray(row_scale, float)
     if mu is not None and np.shape(mu) == (N + 1, rows.ng):
-        W = np.asarray(mu) > 1e-6 * max(1.0, float(np.abs(mu).max()))
+        ms = np.asarray(mu) * s
+        W = ms > 1e-6 * max(1e-300, float(np.abs(ms).max(initial=0.0)))
     else:
-        W = np.tile(mu_bar > 1e-6 * max(1.0, float(np.abs(mu_bar).max(initial=0.0))), (N + 1, 1))
+        ms = np.asarray(mu_bar) * s
+        W = np.tile(ms > 1e-6 * max(1e-300, float(np.abs(ms).max(initial=0.0))), (N + 1, 1))
     W[0, :2 * nx] = False
     W[N, 2 * nx:] = False
     return W

@@ -319,3 +319,28 @@ def test_the_jacketed_cstr_solution_is_polished_through_carried_rows():
     assert sol.cost == pytest.approx(ref.cost, rel=1e-8)
     res = euler_lagrange_residuals(prob, sol, "iii", x0, x_bar=ss.x, lam_bar=ss.lam)
     assert max_residual(res) < 1e-8
+
+
+def test_the_initial_working_set_does_not_depend_on_the_inputs_units():
+    """van de Vusse with its heat input in MJ/h instead of kJ/h: the same rows start in the working set, and
+    Newton–Riccati solves the closed-loop OCP of scheme (ii) (both inputs at their bounds) in both units."""
+    ref = lq.models.van_de_vusse()
+    k = 1000.0
+    scaled = lq.EconomicOCP(lambda x, u: ref.f(x, ca.vertcat(u[0], k * u[1])),
+                            lambda x, u: ref.ell(x, ca.vertcat(u[0], k * u[1])), ref.nx, ref.nu,
+                            x_bounds=ref.x_bounds, u_bounds=(ref.u_lb / [1.0, k], ref.u_ub / [1.0, k]),
+                            name="van de Vusse, MJ/h")
+    x0 = lq.sobol_states(ref, 2, seed=0)[0]
+    patterns = []
+    for prob in (ref, scaled):
+        ss = lq.solve_steady_state(prob, n_starts=2)
+        sol = lq.solve_ocp(prob, x0, 8, "ii", steady_state=ss, method="ipopt")
+        nw = RiccatiNewton(prob, 8, Scheme.FREE, ss)
+        patterns.append(nw.initial_working_set(sol.mu))
+        solver = lq.OCPSolver(prob, 8, "ii", steady_state=ss)
+        first = solver.solve(x0)
+        x1 = np.asarray(prob.f(x0, first.u[0]), float).ravel()
+        nxt = solver.solve(x1, warm_start=lq.shift_solution(first))
+        assert nxt.success and nxt.solver == "newton-riccati", nxt.message
+    np.testing.assert_array_equal(patterns[0], patterns[1])
+    assert patterns[0][1:8, 8:10].all()  # both inputs' upper bounds
