@@ -15,7 +15,35 @@ KKT point of the full OCP with its :math:`\mu`, and a strict local minimiser
 
 Rows of the working set enter the recursion stage by stage
 (:mod:`lqempc.stage_rows`): input and mixed rows through the inputs of their
-stage, state rows through the linearised dynamics of the stage before.
+stage, state rows through the linearised dynamics of the stage before, and
+rows a stage's inputs cannot hold carried back to the stage before
+(:mod:`lqempc.newton_rows`).  In scheme (i) the terminal equality enters as
+``ν`` in the recursion's state; where those free-end pivots are indefinite
+it is held as rows carried back instead, and the pivots are those of the
+reduced Hessian on ``{x_N = x̄}`` (:attr:`RiccatiNewton.rows_step`).
+
+What chose this handling of active rows, measured in closed loops of scheme
+(iii), N = 20 (``python analysis/bench.py --section peers``), against the
+same NLP in stage-wise order solved by Ipopt and by FATROP:
+
+- van de Vusse, its heat input on its bound at every stage: every warm start
+  had declined (the plain shift left the repeated last input's bound out of
+  the working set; a singular last pivot), and the cold retry from the steady
+  state cost 17 ms a step.  With the bound's multiplier kept by
+  :func:`lqempc.shift_solution`, single-input bounds reduced without an SVD,
+  and the forward pass compiled: 10–15 ms a step against FATROP's 15–20.
+- van de Vusse, scheme (ii), both inputs on bounds: the heat input's
+  multiplier (3·10⁻⁷ per kJ/h) fell below an absolute threshold and left the
+  working set; in units-free terms (multipliers times row scales) every
+  closed-loop step runs here.
+- The jacketed CSTR holds three rows on two inputs at one stage (its feed
+  bound, the jacket's ``h``, ``T ≤ T_max`` next): carried back, Ipopt's
+  solutions are polished to certified KKT points; its warm starts still
+  decline (a full Newton step from the shifted guess leaves the inputs' range
+  by orders of magnitude), and Ipopt solves those steps.
+- The evaporator: Newton–Riccati and Ipopt end at different local minima
+  (Δu 0.3 of the range); the closed loop of Newton–Riccati's earns 1 % more
+  over 30 steps (the bench's "Δclosed loop").
 
 Written here by hand, not taken from a QP solver, because none of those
 CasADi offers fitted the interior case when measured (nx = 64, N = 20 on
@@ -37,6 +65,7 @@ import numpy as np
 
 from .newton_stages import StageModel, Stages
 from .newton_step import NewtonStep
+from .riccati.homogeneous import NOT_PD
 from .problem import EconomicOCP, Scheme
 from .scaling import variable_scales
 from .stage_rows import initial_working_set, update_working_set
@@ -138,6 +167,7 @@ class RiccatiNewton:
         self.rows = self.stages.rows
         self.qN = steady_state.lam.copy() if scheme is Scheme.LINEAR_PENALTY else np.zeros(prob.nx)
         self.row_scale = row_scales(prob, steady_state, self.stages)
+        self._rows_step = None
         self.step = NewtonStep(prob.nx, prob.nu, N, scheme, steady_state.x, self.qN, self.rows)
 
     def terminal_u(self, uN: Optional[np.ndarray]) -> np.ndarray:
@@ -145,6 +175,23 @@ class RiccatiNewton:
 
     def _evaluate(self, X, U, lam, mu, uN) -> Stages:
         return self.stages.evaluate(X, U, lam, mu, self.terminal_u(uN))
+
+    @property
+    def rows_step(self) -> NewtonStep:
+        """The step of scheme (i) with ``x_N = x̄`` held as rows carried back (built on first need).
+
+        The step with ``ν`` in ``x̂`` tests the pivots of the free end, which
+        suffice but are not necessary: an economic cost can make the free-end
+        Hessian indefinite while the Hessian on ``{x_N = x̄}`` is positive
+        definite (van de Vusse from its hardest states: every Newton–Riccati
+        start and every polish of Ipopt's solution declined).  Carried back
+        as rows, the terminal equality leaves the pivots of the reduced Hessian
+        itself (:mod:`lqempc.newton_rows`).
+        """
+        if self._rows_step is None:
+            self._rows_step = NewtonStep(self.prob.nx, self.prob.nu, self.N, self.scheme, self.ss.x, self.qN,
+                                         self.rows, terminal_rows=True)
+        return self._rows_step
 
     def initial_working_set(self, mu: Optional[np.ndarray]) -> np.ndarray:
         """Rows with a multiplier in ``mu`` (a warm start), else the steady state's active rows at every stage."""
@@ -204,6 +251,8 @@ class RiccatiNewton:
             try:
                 with np.errstate(over="ignore", invalid="ignore"):  # a diverging iterate ends as "not finite"
                     step = self.step(x0, X, st, W)
+                    if step == NOT_PD and self.scheme is Scheme.TERMINAL_EQUALITY:
+                        step = self.rows_step(x0, X, st, W)  # the exact test on {x_N = x̄}
             except np.linalg.LinAlgError as exc:
                 step = f"linear algebra failed ({exc})"
             if isinstance(step, str):
@@ -236,7 +285,8 @@ def kkt_residuals(nw: "RiccatiNewton", x0, X, lam, mu, nu, st: Stages, W) -> tup
 def converged(nw: "RiccatiNewton", x0, X, U, lam, mu, nu, uN, W, st: Stages, total: int, tol_mu: float) -> NewtonResult:
     """The converged KKT point, once its second-order conditions and the auxiliary ``u_N`` hold."""
     weak = W & (mu <= tol_mu)
-    if weak.any() and not nw.step.pivots_positive(st, X, W & ~weak):
+    if weak.any() and not nw.step.pivots_positive(st, X, W & ~weak) and not (
+            nw.scheme is Scheme.TERMINAL_EQUALITY and nw.rows_step.pivots_positive(st, X, W & ~weak)):
         return NewtonResult(False, "a weakly active row (multiplier 0) leaves, when released, an indefinite "
                             "reduced Hessian: a KKT point but no local minimiser", X, U, lam, float("nan"),
                             total, nu)

@@ -28,8 +28,6 @@ follow the linearised Euler–Lagrange equations
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
-
 import numpy as np
 
 __all__ = ["StageRows", "homogeneous_rows", "reduce_rows", "row_costates"]
@@ -48,6 +46,7 @@ class StageRows:
     pinv: np.ndarray         # F_u⁺ (nu × rows)
     U2: np.ndarray           # rows × q: the directions carried back
     C: np.ndarray            # q × m: the remainder, a condition on x̂_k
+    n_term: int = 0          # rows of x_N = x̄ (last stage, scheme (i) with terminal rows), after nxt
 
 
 def homogeneous_rows(E: np.ndarray, e: np.ndarray, m: int, nx: int) -> np.ndarray:
@@ -74,10 +73,12 @@ def reduce_rows(Jt: np.ndarray, Ht: np.ndarray, F: np.ndarray, m: int, rtol: flo
     return Jt @ Phi, Phi.T @ Ht @ Phi, K0, T, pinv, U2, U2.T @ Fx
 
 
-def row_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> Optional[tuple]:
-    """``(μ, λ)`` of the step: the forward sweep of the rows' multipliers, then the Euler–Lagrange adjoints."""
+def row_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> tuple:
+    """``(μ, λ, ν)`` of the step: the forward sweep of the rows' multipliers, then the Euler–Lagrange adjoints
+    (``ν``: the multiplier of ``x_N = x̄`` when it is held as rows, else None)."""
     nx, N, m = step.nx, step.N, step.m
     mu = np.zeros((N + 1, step.rows.ng))
+    nu_t = np.zeros(nx) if step.terminal_rows else None
     eta = np.zeros(0)  # the multipliers of stage k's remainder (η_0 = 0 at the fixed x_0)
     for k in range(N):
         sr = rows[k]
@@ -86,26 +87,25 @@ def row_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> Optional[tuple]:
             continue
         zh = np.concatenate([Xh[k], dU[k]])
         r_u = (Ht[k] @ zh + Jt[k].T @ (Ps[k + 1] @ Xh[k + 1]))[m:]
-        nuF = -sr.pinv.T @ r_u + (sr.U2 @ eta if eta.size else 0.0)
-        n_own, n_nxt = sr.own.size, sr.nxt.size
-        unscaled = nuF[:n_own + n_nxt] / sr.scale[:n_own + n_nxt]
-        mu[k, sr.own] = unscaled[:n_own]
-        mu[k + 1, sr.nxt] = unscaled[n_own:]
-        eta = nuF[n_own + n_nxt:] / sr.scale[n_own + n_nxt:] if sr.n_carried else np.zeros(0)
+        nuF = (-sr.pinv.T @ r_u + (sr.U2 @ eta if eta.size else 0.0)) / sr.scale  # unscaled rows
+        n_own, n_nxt, n_term = sr.own.size, sr.nxt.size, sr.n_term
+        mu[k, sr.own] = nuF[:n_own]
+        mu[k + 1, sr.nxt] = nuF[n_own:n_own + n_nxt]
+        if n_term:
+            nu_t = nuF[n_own + n_nxt:n_own + n_nxt + n_term].copy()
+        eta = nuF[n_own + n_nxt + n_term:] if sr.n_carried else np.zeros(0)
     lam = np.zeros((N + 1, nx))
-    lam[N] = Ps[N][:nx] @ Xh[N] + _state_rows_x(step, N, mu, st).T @ mu[N][_rows_at(step, N, mu)]
+    idx = _rows_at(step, N, mu)
+    lam[N] = Ps[N][:nx] @ Xh[N] + step.rows.jacobian(idx, st.hz_at(N, N))[:, :nx].T @ mu[N, idx]
+    if nu_t is not None:
+        lam[N] += nu_t
     for k in range(N - 1, -1, -1):
         zh = np.concatenate([Xh[k], dU[k]])
         idx = _rows_at(step, k, mu)
         lam[k] = Jt[k][:nx, :nx].T @ lam[k + 1] + (Ht[k] @ zh)[:nx] + \
             step.rows.jacobian(idx, st.hz_at(k, N))[:, :nx].T @ mu[k, idx]
-    return mu, lam
+    return mu, lam, nu_t
 
 
 def _rows_at(step, k: int, mu: np.ndarray) -> np.ndarray:
     return np.nonzero(mu[k])[0]
-
-
-def _state_rows_x(step, k: int, mu: np.ndarray, st) -> np.ndarray:
-    idx = _rows_at(step, k, mu)
-    return step.rows.jacobian(idx, st.hz_at(k, step.N))[:, :step.nx]

@@ -22,10 +22,14 @@ __all__ = ["NewtonStep", "homogeneous", "stage_constraints", "reduced", "termina
 class NewtonStep:
     """The step of one (model, N, scheme): its recursion compiled on first need for small stages."""
 
-    def __init__(self, nx: int, nu: int, N: int, scheme: Scheme, x_bar: np.ndarray, qN: np.ndarray, rows: RowSet):
+    def __init__(self, nx: int, nu: int, N: int, scheme: Scheme, x_bar: np.ndarray, qN: np.ndarray, rows: RowSet,
+                 *, terminal_rows: bool = False):
         self.nx, self.nu, self.N, self.scheme = nx, nu, N, scheme
         self.x_bar, self.qN, self.rows = x_bar, qN, rows
-        self.te = scheme is Scheme.TERMINAL_EQUALITY
+        te = scheme is Scheme.TERMINAL_EQUALITY
+        # x_N = x̄ either through ν in x̂ (pivots of the free end: sufficient) or as rows carried back
+        # from stage N - 1 (pivots of the reduced Hessian on {x_N = x̄}: exact); see RiccatiNewton
+        self.te, self.terminal_rows = te and not terminal_rows, te and terminal_rows
         self.m = nx + 1 + (nx if self.te else 0)  # dimension of x̂
         self._compiled = None  # built on the first unconstrained step (False: the numpy recursion)
         self._forward = None  # the compiled forward pass, beside it
@@ -72,7 +76,8 @@ class NewtonStep:
                 return "x_N = x̄ not reachable"
             xh[nx + 1:] = nu_t
         if C0.shape[0] and np.abs(C0 @ xh).max() > 1e-9 * max(1.0, float(np.abs(C0).max())):
-            return "the working set's rows cannot all hold from x̂ (to first order)"
+            return ("x_N = x̄ not reachable with the working set's rows" if self.terminal_rows else
+                    "the working set's rows cannot all hold from x̂ (to first order)")
         if self._compiled and all(r is None for r in red):  # small unreduced stages: compiled, as the backward
             if self._forward is None:
                 self._forward = CompiledForward(N, m, self.nu, nx)
@@ -80,8 +85,9 @@ class NewtonStep:
         else:
             Xh, dU = forward(xh, Ks, Jr, red, m, self.nu)
             lam = np.stack([Ps[k][:nx, :] @ Xh[k] for k in range(N + 1)])
-        if W.any():
-            mu, lam = row_costates(self, rows, Jt, Ht, Ps, Xh, dU, st)
+        if W.any() or self.terminal_rows:
+            mu, lam, nu_rows = row_costates(self, rows, Jt, Ht, Ps, Xh, dU, st)
+            nu_t = nu_rows if self.terminal_rows else nu_t
         else:
             mu = np.zeros((N + 1, self.rows.ng))
         if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(mu))):
@@ -110,26 +116,35 @@ def homogeneous(step: "NewtonStep", X, st: Stages):
     return Jt, Ht, Pt, c
 
 def stage_constraints(step: "NewtonStep", st: Stages, W: np.ndarray, c: np.ndarray) -> list:
-    """Per stage ``k < N``: ``(E_k, e_k, own rows, next-stage state rows, G_x, row scales)`` or None.
+    """Per stage ``k < N``: ``(E_k, e_k, own rows, next-stage state rows, G_x, row scales, n_term)`` or None.
 
     Rows are normalised: their independence through the inputs must not
-    depend on their units."""
+    depend on their units.  With ``terminal_rows`` the last stage also holds
+    ``x_N = x̄`` (``n_term`` rows, after the others)."""
     N, nx, nu = step.N, step.nx, step.nu
     pure = step.rows.pure_state
     out = []
     for k in range(N):
         own = np.nonzero(W[k] & ~pure)[0]
         nxt = np.nonzero(W[k + 1] & pure)[0]
-        if not (own.size or nxt.size):
+        n_term = nx if step.terminal_rows and k == N - 1 else 0  # x_N = x̄ as rows of the last stage
+        if not (own.size or nxt.size or n_term):
             out.append(None)
             continue
         Eo = step.rows.jacobian(own, st.hz_at(k, N)) if own.size else np.zeros((0, nx + nu))
         Gn = step.rows.jacobian(nxt, st.hz_at(k + 1, N))[:, :nx] if nxt.size else np.zeros((0, nx))
-        E = np.vstack([Eo, Gn @ st.J[k]])
-        e = np.concatenate([st.g[k, own], st.g[k + 1, nxt] + Gn @ c[k]])
+        E = np.vstack([Eo, Gn @ st.J[k]] + ([st.J[k]] if n_term else []))
+        e = np.concatenate([st.g[k, own], st.g[k + 1, nxt] + Gn @ c[k]]
+                           + ([X_N_gap(step, st, c)] if n_term else []))
         scale = np.maximum(np.abs(E).max(axis=1), 1e-300)
-        out.append((E / scale[:, None], e / scale, own, nxt, Gn, scale))
+        out.append((E / scale[:, None], e / scale, own, nxt, Gn, scale, n_term))
     return out
+
+
+def X_N_gap(step: "NewtonStep", st: Stages, c: np.ndarray) -> np.ndarray:
+    """``f(x_{N-1}, u_{N-1}) - x̄``: the terminal rows' value, ``X_N + c_{N-1} - x̄``."""
+    return st.F[-1] - step.x_bar
+
 
 def reduced(step: "NewtonStep", st: Stages, X, W: np.ndarray):
     """The stage data with working-set rows eliminated: ``(Jt, Ht, Pt, Jr, Hr, red, rows, C_0)`` or a reason.
@@ -138,7 +153,7 @@ def reduced(step: "NewtonStep", st: Stages, X, W: np.ndarray):
     the stage before (:mod:`lqempc.newton_rows`); ``C_0`` is what reaches the
     fixed ``x_0``, a condition ``C_0 x̂_0 = 0``."""
     Jt, Ht, Pt, c = homogeneous(step, X, st)
-    cons = stage_constraints(step, st, W, c) if W.any() else [None] * step.N
+    cons = stage_constraints(step, st, W, c) if W.any() or step.terminal_rows else [None] * step.N
     m, nx = step.m, step.nx
     Jr, Hr, red, rows = list(Jt), list(Ht), [None] * step.N, [None] * step.N
     carry = np.zeros((0, m))
@@ -146,14 +161,14 @@ def reduced(step: "NewtonStep", st: Stages, X, W: np.ndarray):
         cs = cons[k]
         if cs is None and not carry.shape[0]:
             continue
-        E, e, own, nxt, Gn, scale = cs if cs is not None else (
+        E, e, own, nxt, Gn, scale, n_term = cs if cs is not None else (
             np.zeros((0, nx + step.nu)), np.zeros(0), np.zeros(0, int), np.zeros(0, int), np.zeros((0, nx)),
-            np.zeros(0))
+            np.zeros(0), 0)
         r = reduce_stage(Jt[k], Ht[k], E, e, m, nx) if not carry.shape[0] and E.shape[0] else "carry"
         if not isinstance(r, str):
             Jr[k], Hr[k], red[k] = r[0], r[1], (r[2], r[3])
             rows[k] = StageRows(homogeneous_rows(E, e, m, nx), scale, own, nxt, Gn, 0, r[4],
-                                np.zeros((E.shape[0], 0)), np.zeros((0, m)))
+                                np.zeros((E.shape[0], 0)), np.zeros((0, m)), n_term)
             carry = np.zeros((0, m))
             continue
         Fc = carry @ Jt[k]
@@ -161,7 +176,7 @@ def reduced(step: "NewtonStep", st: Stages, X, W: np.ndarray):
         F = np.vstack([homogeneous_rows(E, e, m, nx), Fc / sc[:, None]])
         Jr[k], Hr[k], K0, T, pinv, U2, carry = reduce_rows(Jt[k], Ht[k], F, m)
         red[k] = (K0, T)
-        rows[k] = StageRows(F, np.concatenate([scale, sc]), own, nxt, Gn, Fc.shape[0], pinv, U2, carry)
+        rows[k] = StageRows(F, np.concatenate([scale, sc]), own, nxt, Gn, Fc.shape[0], pinv, U2, carry, n_term)
     return Jt, Ht, Pt, Jr, Hr, red, rows, carry
 
 

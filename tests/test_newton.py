@@ -55,12 +55,14 @@ def _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam, nu_t=None):
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
 @pytest.mark.parametrize("model", ["cstr", "chain", "h", "tank3"])
-@pytest.mark.parametrize("scheme", list(Scheme))
-def test_riccati_step_equals_dense_kkt_solve(model, scheme, compiled, monkeypatch):
+@pytest.mark.parametrize("scheme, form", [(Scheme.TERMINAL_EQUALITY, "nu"), (Scheme.TERMINAL_EQUALITY, "rows"),
+                                          (Scheme.FREE, "nu"), (Scheme.LINEAR_PENALTY, "nu")])
+def test_riccati_step_equals_dense_kkt_solve(model, scheme, form, compiled, monkeypatch):
     """The Riccati step against the dense KKT matrix of the same Newton step.  In scheme (i) the
     reactor and the chain have uncontrollable modes: the KKT matrix is singular, the primal step is
     still unique, and the Riccati multipliers must solve the KKT system (any valid multiplier).
-    Both forms of the backward recursion: compiled (small stages) and numpy (large ones)."""
+    Both forms of the backward recursion: compiled (small stages) and numpy (large ones); in scheme (i) both
+    forms of x_N = x̄: its multiplier ν in x̂, and rows carried back from the last stage."""
     import lqempc.riccati.homogeneous
 
     monkeypatch.setattr(lqempc.riccati.homogeneous, "COMPILED_MAX", 10 ** 6 if compiled else 0)
@@ -84,7 +86,7 @@ def test_riccati_step_equals_dense_kkt_solve(model, scheme, compiled, monkeypatc
     nw = RiccatiNewton(prob, N, scheme, ss)
     none = np.zeros((N + 1, prob.ng), bool)  # no row in the working set: the step of the equality NLP
     st = nw._evaluate(X, U, lam, np.zeros((N + 1, prob.ng)), None)
-    step = nw.step(x0, X, st, none)
+    step = (nw.step if form == "nu" else nw.rows_step)(x0, X, st, none)  # ν in x̂, or x_N = x̄ as rows
     assert not isinstance(step, str), step
     step = step[:3] + step[4:]  # (dX, dU, λ, ν): the working set's μ is empty here
     ref, K, rhs = _dense_newton_step(prob, N, scheme, ss, x0, X, U, lam, nu)
@@ -96,7 +98,9 @@ def test_riccati_step_equals_dense_kkt_solve(model, scheme, compiled, monkeypatc
         np.testing.assert_allclose(mine, theirs, rtol=1e-8, atol=(1e-6 if loose else 1e-9) * max(1.0, np.abs(theirs).max()))
     mult = np.concatenate([step[2].ravel()] + ([step[3]] if te else []))
     sol = np.concatenate([step[0].ravel(), step[1].ravel(), mult])
-    assert np.abs(K @ sol - rhs).max() < 1e-9 * max(1.0, np.abs(rhs).max())
+    # round-off of K @ sol grows with |sol|: the multipliers of a singular (i) can be large (the rows form's
+    # differ from the least-squares ones: both solve the system)
+    assert np.abs(K @ sol - rhs).max() < 1e-9 * max(1.0, np.abs(rhs).max(), np.abs(sol).max())
     if not te or model in ("h", "tank3"):  # unique multipliers
         np.testing.assert_allclose(mult, np.concatenate([ref[2].ravel()] + ([ref[3]] if te else [])),
                                    rtol=1e-8, atol=1e-9 * max(1.0, np.abs(mult).max()))
@@ -344,3 +348,24 @@ def test_the_initial_working_set_does_not_depend_on_the_inputs_units():
         assert nxt.success and nxt.solver == "newton-riccati", nxt.message
     np.testing.assert_array_equal(patterns[0], patterns[1])
     assert patterns[0][1:8, 8:10].all()  # both inputs' upper bounds
+
+
+def test_scheme_i_pivots_on_the_terminal_constraint_set():
+    """van de Vusse from a hard state of its scheme (i) sample: the free-end pivots (ν in x̂) are indefinite at
+    Ipopt's solution, the reduced Hessian on {x_N = x̄} is not; with x_N = x̄ carried back as rows, Newton–Riccati
+    certifies and polishes the solution, equal to Ipopt's."""
+    prob = lq.models.van_de_vusse()
+    ss = lq.solve_steady_state(prob)
+    sc = lq.linearize(prob, ss).scaling
+    x0 = np.array([5.43882032, 2.07510701, 94.94331853, 113.84146599])
+    ref = lq.solve_ocp(prob, x0, 20, "i", steady_state=ss, method="ipopt")
+    nw = RiccatiNewton(prob, 20, Scheme.TERMINAL_EQUALITY, ss)
+    W = nw.initial_working_set(ref.mu)
+    st = nw._evaluate(ref.x, ref.u, ref.lam, np.where(W, ref.mu, 0.0), None)
+    assert not nw.step.pivots_positive(st, ref.x, W) and nw.rows_step.pivots_positive(st, ref.x, W)
+    sol = lq.solve_ocp(prob, x0, 20, "i", steady_state=ss)
+    assert sol.success and "polished by newton-riccati" in sol.message
+    np.testing.assert_allclose((sol.u - ref.u) / sc.u, 0, atol=1e-5)
+    np.testing.assert_allclose(sol.x[-1], ss.x, atol=1e-9 * np.abs(ss.x).max())
+    res = euler_lagrange_residuals(prob, sol, "i", x0, x_bar=ss.x, lam_bar=ss.lam)
+    assert max_residual(res) < 1e-8
