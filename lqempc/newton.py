@@ -251,7 +251,9 @@ class RiccatiNewton:
             try:
                 with np.errstate(over="ignore", invalid="ignore"):  # a diverging iterate ends as "not finite"
                     step = self.step(x0, X, st, W)
-                    if step == NOT_PD and self.scheme is Scheme.TERMINAL_EQUALITY:
+                    if isinstance(step, str) and (step == NOT_PD or "not independent" in step) and \
+                            self.scheme is Scheme.TERMINAL_EQUALITY and \
+                            self.N * self.prob.nu >= self.prob.nx:  # else x_N = x̄ binds the inputs of every stage
                         step = self.rows_step(x0, X, st, W)  # the exact test on {x_N = x̄}
             except np.linalg.LinAlgError as exc:
                 step = f"linear algebra failed ({exc})"

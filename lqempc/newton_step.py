@@ -61,8 +61,6 @@ class NewtonStep:
         if isinstance(r, str):
             return r
         Jt, Ht, Pt, Jr, Hr, red, rows, C0 = r
-        if C0.shape[0] and self.te:
-            return "rows carried to x_0 in scheme (i)"
         back = self._backward(Jt, Ht, Pt, Jr, Hr, red)
         if isinstance(back, str):
             return back
@@ -171,6 +169,8 @@ def reduced(step: "NewtonStep", st: Stages, X, W: np.ndarray):
                                 np.zeros((E.shape[0], 0)), np.zeros((0, m)), n_term)
             carry = np.zeros((0, m))
             continue
+        if step.te:  # ν in x̂: a condition carried back would reach x_0 through ν (decline at once, no O(N) SVDs)
+            return "active rows not independent through the inputs (scheme (i), ν in the state)"
         Fc = carry @ Jt[k]
         sc = np.maximum(np.abs(Fc).max(axis=1, initial=0.0), 1e-300)
         F = np.vstack([homogeneous_rows(E, e, m, nx), Fc / sc[:, None]])
