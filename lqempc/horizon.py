@@ -172,7 +172,12 @@ def _bisect(distance, d0: float, N_max: int, tol: float, dist: dict, stat: dict)
         return MinTimeResult(0, {0: d0}, tol, {})
     if not reach(N_max):
         return MinTimeResult(None, dict(dist), tol, dict(stat))
-    lo, hi = 0, N_max  # invariant: not reachable at lo (or lo = 0), reachable at hi
+    # the bracket from the distances known (another tolerance's bisection): d(N) is monotone in N
+    lo = max([n for n, d in dist.items() if n < N_max and not d <= tol], default=0)
+    hi = min([n for n, d in dist.items() if d <= tol], default=N_max)
+    if not lo < hi:
+        lo, hi = 0, N_max
+    # invariant: not reachable at lo (or lo = 0), reachable at hi
     while hi - lo > 1:
         mid = (lo + hi) // 2
         if reach(mid):
