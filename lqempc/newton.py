@@ -71,7 +71,7 @@ from .scaling import variable_scales
 from .stage_rows import initial_working_set, update_working_set
 from .steady_state import SteadyState
 
-__all__ = ["NewtonResult", "RiccatiNewton", "kkt_residuals", "converged"]
+__all__ = ["NewtonResult", "RiccatiNewton", "newton_step", "kkt_residuals", "converged", "row_scales"]
 
 
 @dataclass(frozen=True)
@@ -248,18 +248,25 @@ class RiccatiNewton:
                 return X, U, lam, mu, nu, st, it
             if it == self.max_iter:
                 return f"no convergence in {self.max_iter} Newton steps", it
-            try:
-                with np.errstate(over="ignore", invalid="ignore"):  # a diverging iterate ends as "not finite"
-                    step = self.step(x0, X, st, W)
-                    if isinstance(step, str) and (step == NOT_PD or "not independent" in step) and \
-                            self.scheme is Scheme.TERMINAL_EQUALITY and \
-                            self.N * self.prob.nu >= self.prob.nx:  # else x_N = x̄ binds the inputs of every stage
-                        step = self.rows_step(x0, X, st, W)  # the exact test on {x_N = x̄}
-            except np.linalg.LinAlgError as exc:
-                step = f"linear algebra failed ({exc})"
+            step = newton_step(self, x0, X, st, W)
             if isinstance(step, str):
                 return step, it
             X, U, lam, mu, nu = X + step[0], U + step[1], step[2], step[3], step[4]
+
+
+def newton_step(nw: "RiccatiNewton", x0, X, st: Stages, W):
+    """One step (:attr:`RiccatiNewton.step`; in scheme (i), where its free-end pivots are indefinite or its
+    rows dependent, :attr:`RiccatiNewton.rows_step`), or the reason there is none."""
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging iterate ends as "not finite"
+            step = nw.step(x0, X, st, W)
+            if isinstance(step, str) and (step == NOT_PD or "not independent" in step) and \
+                    nw.scheme is Scheme.TERMINAL_EQUALITY and \
+                    nw.N * nw.prob.nu >= nw.prob.nx:  # else x_N = x̄ binds the inputs of every stage
+                step = nw.rows_step(x0, X, st, W)  # the exact test on {x_N = x̄}
+    except np.linalg.LinAlgError as exc:
+        step = f"linear algebra failed ({exc})"
+    return step
 
 
 def kkt_residuals(nw: "RiccatiNewton", x0, X, lam, mu, nu, st: Stages, W) -> tuple[float, float]:
