@@ -392,7 +392,8 @@ def _plain_nlp(prob, N, ss, scheme: str = "iii") -> dict:
 class _StagewisePeer:
     """Scheme (iii) as a user would write it for a structure-exploiting solver: SX, stage-wise order
     (x_0, u_0, x_1, …, x_N), gap-closing constraints x_{k+1} - f(x_k, u_k) after each stage, path
-    constraints h after them, x_0 fixed by its bounds.  The same NLP for Ipopt and for FATROP."""
+    constraints h after them, x_0 fixed by its bounds.  The same NLP for Ipopt and for FATROP.  Written here,
+    not taken from ``lqempc.fatrop.stagewise_nlp``, so that the peers share no code with what they measure."""
 
     def __init__(self, prob, N, ss, solver: str):
         import casadi as ca

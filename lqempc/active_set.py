@@ -24,6 +24,7 @@ import numpy as np
 
 from .lq import LQApproximation
 from .problem import as_scheme, check_horizon
+from .riccati.affine import lq_cost
 from .solution import OCPSolution
 from .status import Status
 
@@ -79,11 +80,7 @@ def active_set_solution(lqa: LQApproximation, x0, N: int, scheme) -> OCPSolution
                            status=status, message=f"active-set: {r.status}", solver="active-set", solve_time=dt,
                            scheme=s, terminal_multiplier=r.nu)
     n_act = int(r.active.sum())
-    PN, pN = lqa.terminal_cost(s)
-    dX, dU = r.X - lqa.x_bar, r.U - lqa.u_bar
-    dZ = np.hstack([dX[:-1], dU])
-    cost = float(0.5 * np.einsum("ki,ij,kj->", dZ, lqa.W, dZ) + (dZ @ lqa.w).sum()
-                 + 0.5 * dX[-1] @ PN @ dX[-1] + pN @ dX[-1])
+    cost = lq_cost(lqa.W, lqa.w, *lqa.terminal_cost(s), r.X - lqa.x_bar, r.U - lqa.u_bar)
     return OCPSolution(x=r.X, u=r.U, lam=r.lam, mu=r.mu, cost=cost, success=True, status=Status.SOLVED,
                        message=f"active-set: solved with {n_act} rows active", solver="active-set", solve_time=dt,
                        scheme=s, terminal_multiplier=r.nu, u_terminal=r.uN, iterations=r.iterations)

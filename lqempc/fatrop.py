@@ -35,7 +35,6 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
-from .multipliers import split_two_sided
 from .noise import quiet
 from .problem import Scheme
 from .solution import Attempt, OCPSolution
@@ -130,25 +129,29 @@ def stagewise_nlp(nlp) -> tuple:
 
 
 def fatrop_multipliers(nlp, lX, lU, luN, lg) -> tuple:
-    """``(λ, μ, ν)`` in lqempc's convention from FATROP's bound multipliers (layout order) and row multipliers."""
+    """``(λ, μ, ν)`` in lqempc's convention from FATROP's bound multipliers (layout order) and row multipliers.
+
+    FATROP's rows are put in the layout's order and sign, then mapped as every other solver's
+    (:meth:`lqempc.layout.OCPLayout.multipliers`): its gap rows are ``x_{k+1} - f`` where the layout has
+    ``f - x_{k+1}``, and ``x_0`` (and in scheme (i) ``x_N``) are fixed by its bounds where the layout has rows.
+    """
     prob, N, L = nlp.prob, nlp.N, nlp.layout
-    nx, nu, nh = prob.nx, prob.nu, prob.nh
+    nx, nh = prob.nx, prob.nh
     per = nx + nh
-    gaps = np.stack([lg[k * per:k * per + nx] for k in range(N)])
-    lam = np.vstack([-lX[0], -gaps])
+    stages = lg[:N * per].reshape(N, per)
+    lam_g = np.zeros(L.ng)
+    lam_g[L.i_init] = -lX[0]
+    lam_g[L.i_dyn] = -stages[:, :nx].reshape(-1)
     mh = np.zeros((N + 1, nh))
-    for k in range(N):
-        mh[k] = lg[k * per + nx:(k + 1) * per]
+    mh[:N] = stages[:, nx:]
     if L.aux:
         mh[N] = lg[N * per:]
-    nu_t = None
+    lam_g[L.i_h] = mh.reshape(-1)
     lXb = lX.copy()
     lXb[0] = 0.0  # x_0 is fixed: its multiplier is λ_0
     if nlp.scheme is Scheme.TERMINAL_EQUALITY:
-        nu_t, lXb[N] = lX[N].copy(), 0.0
-    xu, xl = split_two_sided(lXb)
-    uu, ul = split_two_sided(np.vstack([lU, luN.reshape(1, nu) if luN is not None else np.zeros((1, nu))]))
-    return lam, np.hstack([xu, xl, uu, ul, np.maximum(mh, 0.0)]), nu_t
+        lam_g[L.i_term], lXb[N] = lX[N], 0.0
+    return L.multipliers(lam_g, L.pack(lXb, lU, luN))
 
 
 def fatrop_solution(nlp, perm: np.ndarray, res, st, dt: float, ok: bool) -> OCPSolution:

@@ -67,7 +67,7 @@ from .newton_stages import StageModel, Stages
 from .newton_step import NewtonStep
 from .riccati.homogeneous import NOT_PD
 from .problem import EconomicOCP, Scheme
-from .scaling import variable_scales
+from .scaling import row_scales as scaled_rows, variable_scales
 from .stage_rows import initial_working_set, update_working_set
 from .steady_state import SteadyState
 
@@ -310,13 +310,10 @@ def converged(nw: "RiccatiNewton", x0, X, U, lam, mu, nu, uN, W, st: Stages, tot
 
 
 def row_scales(prob: EconomicOCP, ss: SteadyState, stages: StageModel) -> np.ndarray:
-    """Each row's scale ``max_i |∂g_j/∂z_i| s_i`` at the steady state (:func:`lqempc.scaling.scaling_of`)."""
+    """Each row's scale at the steady state, as :func:`lqempc.scaling.scaling_of` has it."""
     lo, hi = prob.sample_bounds
     sz, _ = variable_scales(np.concatenate([prob.x_lb, prob.u_lb]), np.concatenate([prob.x_ub, prob.u_ub]),
                             lo, hi, np.concatenate([ss.x, ss.u]))
-    nx, nu = prob.nx, prob.nu
-    s = np.concatenate([sz[:nx], sz[:nx], sz[nx:], sz[nx:], np.ones(prob.nh)])
-    if prob.nh:
-        hz = np.asarray(stages.h(ss.x, ss.u)[1], float)
-        s[2 * nx + 2 * nu:] = np.max(np.abs(hz) * sz, axis=1)
-    return np.where(s > 0, s, 1.0)
+    nz = prob.nx + prob.nu
+    hz = np.asarray(stages.h(ss.x, ss.u)[1], float).reshape(prob.nh, nz) if prob.nh else np.zeros((0, nz))
+    return scaled_rows(stages.rows.jacobian(np.arange(prob.ng), hz), sz)

@@ -35,17 +35,14 @@ __all__ = ["StageRows", "homogeneous_rows", "reduce_rows", "row_costates"]
 
 @dataclass
 class StageRows:
-    """One stage's rows and their reduction: ``F`` (scaled), the input map and the remainder."""
+    """One stage's rows as the multipliers' sweep needs them: their scales, indices, and the input map."""
 
-    F: np.ndarray            # rows × (m + nu), each row scaled to max |·| = 1
-    scale: np.ndarray        # the rows' scales: F = F_unscaled / scale
+    scale: np.ndarray        # the rows' scales (the reduction saw each row divided by its scale)
     own: np.ndarray          # indices (in g) of the stage's own rows
     nxt: np.ndarray          # indices of the next stage's state rows
-    Gn: np.ndarray           # their state Jacobian at k+1 (rows × nx)
-    n_carried: int           # rows carried in from stage k+1 (last in F)
+    n_carried: int           # rows carried in from stage k+1 (last)
     pinv: np.ndarray         # F_u⁺ (nu × rows)
     U2: np.ndarray           # rows × q: the directions carried back
-    C: np.ndarray            # q × m: the remainder, a condition on x̂_k
     n_term: int = 0          # rows of x_N = x̄ (last stage, scheme (i) with terminal rows), after nxt
 
 
@@ -57,20 +54,42 @@ def homogeneous_rows(E: np.ndarray, e: np.ndarray, m: int, nx: int) -> np.ndarra
 
 
 def reduce_rows(Jt: np.ndarray, Ht: np.ndarray, F: np.ndarray, m: int, rtol: float = 1e-10):
-    """``(Ĵ_r, Ĥ_r, K⁰, T, F_u⁺, U₂, C)`` of a stage with rows ``F``: inputs ``δu = K⁰x̂ + Tv``, remainder ``C x̂ = 0``."""
+    """``(Ĵ_r, Ĥ_r, K⁰, T, F_u⁺, U₂, C)`` of a stage with rows ``F``: inputs ``δu = K⁰x̂ + Tv``, remainder ``C x̂ = 0``.
+
+    Rows that are bounds on single inputs, each on its own (the usual case), are read off without an SVD."""
     Fx, Fu = F[:, :m], F[:, m:]
-    nu = Fu.shape[1]
-    U, sv, Vt = np.linalg.svd(Fu, full_matrices=True)
-    r = int(np.sum(sv > rtol * max(1.0, float(sv.max(initial=0.0)))))
-    pinv = Vt[:r].T @ (U[:, :r].T / sv[:r, None])  # F_u⁺ (nu × rows)
+    nu, p = Fu.shape[1], F.shape[0]
+    sel = _selection(Fu)
+    if sel is not None:
+        cols, signs, fixed = sel
+        pinv = np.zeros((nu, p))
+        pinv[cols, np.arange(p)] = 1.0 / signs
+        T, U2 = np.eye(nu)[:, ~fixed], np.zeros((p, 0))
+    else:
+        U, sv, Vt = np.linalg.svd(Fu, full_matrices=True)
+        r = int(np.sum(sv > rtol * max(1.0, float(sv.max(initial=0.0)))))
+        pinv = Vt[:r].T @ (U[:, :r].T / sv[:r, None])  # F_u⁺ (nu × rows)
+        T, U2 = Vt[r:].T, U[:, r:]  # nu × (nu - r); rows × (rows - r)
     K0 = -pinv @ Fx
-    T = Vt[r:].T  # nu × (nu - r)
-    U2 = U[:, r:]
     Phi = np.zeros((m + nu, m + T.shape[1]))
     Phi[:m, :m] = np.eye(m)
     Phi[m:, :m] = K0
     Phi[m:, m:] = T
     return Jt @ Phi, Phi.T @ Ht @ Phi, K0, T, pinv, U2, U2.T @ Fx
+
+
+def _selection(Fu: np.ndarray):
+    """``(columns, signs, fixed inputs)`` when each row of ``F_u`` has one nonzero, in distinct columns (bounds on
+    single inputs, independent); else None."""
+    nz = Fu != 0
+    if Fu.shape[0] == 0 or not np.all(nz.sum(axis=1) == 1):
+        return None
+    cols = np.argmax(nz, axis=1)
+    fixed = np.zeros(Fu.shape[1], bool)
+    fixed[cols] = True
+    if int(fixed.sum()) != cols.size:
+        return None
+    return cols, Fu[np.arange(cols.size), cols], fixed
 
 
 def row_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> tuple:
@@ -95,17 +114,13 @@ def row_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> tuple:
             nu_t = nuF[n_own + n_nxt:n_own + n_nxt + n_term].copy()
         eta = nuF[n_own + n_nxt + n_term:] if sr.n_carried else np.zeros(0)
     lam = np.zeros((N + 1, nx))
-    idx = _rows_at(step, N, mu)
+    idx = np.nonzero(mu[N])[0]
     lam[N] = Ps[N][:nx] @ Xh[N] + step.rows.jacobian(idx, st.hz_at(N, N))[:, :nx].T @ mu[N, idx]
     if nu_t is not None:
         lam[N] += nu_t
     for k in range(N - 1, -1, -1):
         zh = np.concatenate([Xh[k], dU[k]])
-        idx = _rows_at(step, k, mu)
+        idx = np.nonzero(mu[k])[0]
         lam[k] = Jt[k][:nx, :nx].T @ lam[k + 1] + (Ht[k] @ zh)[:nx] + \
             step.rows.jacobian(idx, st.hz_at(k, N))[:, :nx].T @ mu[k, idx]
     return mu, lam, nu_t
-
-
-def _rows_at(step, k: int, mu: np.ndarray) -> np.ndarray:
-    return np.nonzero(mu[k])[0]

@@ -14,7 +14,7 @@ from .newton_stages import Stages
 from .problem import Scheme
 from .riccati.homogeneous import CompiledBackward, CompiledForward, backward, backward_list
 from .newton_rows import StageRows, homogeneous_rows, reduce_rows, row_costates
-from .stage_rows import RowSet, reduce_stage
+from .stage_rows import RowSet
 
 __all__ = ["NewtonStep", "homogeneous", "stage_constraints", "reduced", "terminal_multiplier", "forward"]
 
@@ -82,12 +82,14 @@ class NewtonStep:
             Xh, dU, lam = self._forward(xh, Jt, np.asarray(Ks), np.asarray(Ps))
         else:
             Xh, dU = forward(xh, Ks, Jr, red, m, self.nu)
-            lam = np.stack([Ps[k][:nx, :] @ Xh[k] for k in range(N + 1)])
-        if W.any() or self.terminal_rows:
+            lam = None
+        if W.any() or self.terminal_rows:  # rows held: their multipliers, and the adjoints with them
             mu, lam, nu_rows = row_costates(self, rows, Jt, Ht, Ps, Xh, dU, st)
             nu_t = nu_rows if self.terminal_rows else nu_t
         else:
             mu = np.zeros((N + 1, self.rows.ng))
+            if lam is None:
+                lam = np.stack([Ps[k][:nx, :] @ Xh[k] for k in range(N + 1)])
         if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(mu))):
             return "not finite"
         return Xh[:, :nx], dU, lam, mu, nu_t
@@ -114,7 +116,7 @@ def homogeneous(step: "NewtonStep", X, st: Stages):
     return Jt, Ht, Pt, c
 
 def stage_constraints(step: "NewtonStep", st: Stages, W: np.ndarray, c: np.ndarray) -> list:
-    """Per stage ``k < N``: ``(E_k, e_k, own rows, next-stage state rows, G_x, row scales, n_term)`` or None.
+    """Per stage ``k < N``: ``(E_k, e_k, own rows, next-stage state rows, row scales, n_term)`` or None.
 
     Rows are normalised: their independence through the inputs must not
     depend on their units.  With ``terminal_rows`` the last stage also holds
@@ -132,16 +134,11 @@ def stage_constraints(step: "NewtonStep", st: Stages, W: np.ndarray, c: np.ndarr
         Eo = step.rows.jacobian(own, st.hz_at(k, N)) if own.size else np.zeros((0, nx + nu))
         Gn = step.rows.jacobian(nxt, st.hz_at(k + 1, N))[:, :nx] if nxt.size else np.zeros((0, nx))
         E = np.vstack([Eo, Gn @ st.J[k]] + ([st.J[k]] if n_term else []))
-        e = np.concatenate([st.g[k, own], st.g[k + 1, nxt] + Gn @ c[k]]
-                           + ([X_N_gap(step, st, c)] if n_term else []))
+        # the terminal rows' value: X_N + c_{N-1} - x̄ = f(x_{N-1}, u_{N-1}) - x̄
+        e = np.concatenate([st.g[k, own], st.g[k + 1, nxt] + Gn @ c[k]] + ([st.F[-1] - step.x_bar] if n_term else []))
         scale = np.maximum(np.abs(E).max(axis=1), 1e-300)
-        out.append((E / scale[:, None], e / scale, own, nxt, Gn, scale, n_term))
+        out.append((E / scale[:, None], e / scale, own, nxt, scale, n_term))
     return out
-
-
-def X_N_gap(step: "NewtonStep", st: Stages, c: np.ndarray) -> np.ndarray:
-    """``f(x_{N-1}, u_{N-1}) - x̄``: the terminal rows' value, ``X_N + c_{N-1} - x̄``."""
-    return st.F[-1] - step.x_bar
 
 
 def reduced(step: "NewtonStep", st: Stages, X, W: np.ndarray):
@@ -159,24 +156,16 @@ def reduced(step: "NewtonStep", st: Stages, X, W: np.ndarray):
         cs = cons[k]
         if cs is None and not carry.shape[0]:
             continue
-        E, e, own, nxt, Gn, scale, n_term = cs if cs is not None else (
-            np.zeros((0, nx + step.nu)), np.zeros(0), np.zeros(0, int), np.zeros(0, int), np.zeros((0, nx)),
-            np.zeros(0), 0)
-        r = reduce_stage(Jt[k], Ht[k], E, e, m, nx) if not carry.shape[0] and E.shape[0] else "carry"
-        if not isinstance(r, str):
-            Jr[k], Hr[k], red[k] = r[0], r[1], (r[2], r[3])
-            rows[k] = StageRows(homogeneous_rows(E, e, m, nx), scale, own, nxt, Gn, 0, r[4],
-                                np.zeros((E.shape[0], 0)), np.zeros((0, m)), n_term)
-            carry = np.zeros((0, m))
-            continue
-        if step.te:  # ν in x̂: a condition carried back would reach x_0 through ν (decline at once, no O(N) SVDs)
-            return "active rows not independent through the inputs (scheme (i), ν in the state)"
+        E, e, own, nxt, scale, n_term = cs if cs is not None else (
+            np.zeros((0, nx + step.nu)), np.zeros(0), np.zeros(0, int), np.zeros(0, int), np.zeros(0), 0)
         Fc = carry @ Jt[k]
         sc = np.maximum(np.abs(Fc).max(axis=1, initial=0.0), 1e-300)
         F = np.vstack([homogeneous_rows(E, e, m, nx), Fc / sc[:, None]])
         Jr[k], Hr[k], K0, T, pinv, U2, carry = reduce_rows(Jt[k], Ht[k], F, m)
+        if carry.shape[0] and step.te:  # ν in x̂: a condition carried back would reach x_0 through ν
+            return f"active rows not independent through the inputs (stage {k}; scheme (i), ν in the state)"
         red[k] = (K0, T)
-        rows[k] = StageRows(F, np.concatenate([scale, sc]), own, nxt, Gn, Fc.shape[0], pinv, U2, carry, n_term)
+        rows[k] = StageRows(np.concatenate([scale, sc]), own, nxt, Fc.shape[0], pinv, U2, n_term)
     return Jt, Ht, Pt, Jr, Hr, red, rows, carry
 
 

@@ -40,6 +40,7 @@ from .problem import Scheme, as_scheme, check_horizon
 from .qp_assembly import cone_violation, lq_solution, qp_equalities, qp_hessian, qp_linear_term
 from .qp_backends import CLARABEL_SETTINGS, OSQP_SETTINGS, QP_BACKENDS
 from .riccati import LQFeedback, lq_feedback, riccati_solution
+from .riccati.affine import affine_law
 from .solution import OCPSolution
 from .status import Status
 
@@ -324,8 +325,9 @@ def explicit_solution(lqa: LQApproximation, x0: np.ndarray, N: int, scheme: Sche
     (:func:`lqempc.active_set.active_set_solution`); None when both decline,
     and Clarabel solves the QP.
     """
+    convex = scheme is Scheme.TERMINAL_EQUALITY or affine_law(lqa, N, scheme).strictly_convex  # cached verdict
     try:
-        sol = riccati_solution(lqa, x0, N, scheme)
+        sol = riccati_solution(lqa, x0, N, scheme) if convex or method == "riccati" else None
     except NotConvexError:  # "auto": the active-set recursion may still apply
         if method == "riccati":
             raise

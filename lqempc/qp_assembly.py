@@ -12,6 +12,7 @@ from .layout import OCPLayout
 from .lq import LQApproximation
 from .multipliers import unrotate_adjoints
 from .problem import Scheme
+from .riccati.affine import lq_cost
 from .solution import OCPSolution
 
 __all__ = ["qp_hessian", "qp_equalities", "qp_linear_term", "cone_violation", "lq_solution"]
@@ -76,10 +77,7 @@ def lq_solution(qp, y, mult, ok, status, msg, dt, it) -> OCPSolution:
     mu = np.zeros((N + 1, lqa.C.shape[0]))
     mu[qp.row_map] = np.maximum(mult[qp.n_equalities:], 0.0)
     nu_t = mult[nx + N * nx:qp.n_equalities].copy() if L.terminal_equality else None
-    W, w, PN, pN = qp.cost_data
-    dZ = np.hstack([dX[:-1], dU])
-    cost = float(0.5 * np.einsum("ki,ij,kj->", dZ, W, dZ) + (dZ @ w).sum()
-                 + 0.5 * dX[-1] @ PN @ dX[-1] + pN @ dX[-1])
+    cost = lq_cost(*qp.cost_data, dX, dU)
     return OCPSolution(
         x=dX + lqa.x_bar, u=dU + lqa.u_bar, lam=lam, mu=mu, cost=cost, success=ok,
         status=status, message=msg, solver=qp.solver, solve_time=dt, scheme=qp.scheme,

@@ -25,7 +25,7 @@ import numpy as np
 
 from .results import Result
 
-__all__ = ["Scaling", "scaling_of", "variable_scales"]
+__all__ = ["Scaling", "scaling_of", "variable_scales", "row_scales"]
 
 
 @dataclass(frozen=True)
@@ -99,6 +99,12 @@ def variable_scales(lb: np.ndarray, ub: np.ndarray, box_lo: np.ndarray, box_hi: 
     return out, tuple(src)
 
 
+def row_scales(G: np.ndarray, sz: np.ndarray) -> np.ndarray:
+    """Each row's scale ``max_i |G_ji| s_i``: its change over the variables' ranges to first order (1 where 0)."""
+    rows = np.max(np.abs(G) * sz, axis=1) if G.size else np.zeros(G.shape[0])
+    return np.where(rows > 0, rows, 1.0)
+
+
 def scaling_of(prob, lqa) -> Scaling:
     """The :class:`Scaling` of a model at its LQ data (rows and cost from the Jacobians there).
 
@@ -110,14 +116,12 @@ def scaling_of(prob, lqa) -> Scaling:
     >>> sc.x.tolist(), sc.u.tolist(), sc.source
     ([1.0, 1.0], [20.0], ('bounds', 'bounds', 'bounds'))
     """
-    nx, nu = prob.nx, prob.nu
+    nx = prob.nx
     lb = np.concatenate([prob.x_lb, prob.u_lb])
     ub = np.concatenate([prob.x_ub, prob.u_ub])
     blo, bhi = prob.sample_bounds
     sz, src = variable_scales(lb, ub, blo, bhi, np.concatenate([lqa.x_bar, lqa.u_bar]))
-    G = np.hstack([lqa.C, lqa.D])
-    rows = np.max(np.abs(G) * sz, axis=1) if G.size else np.zeros(0)
-    rows = np.where(rows > 0, rows, 1.0)
+    rows = row_scales(np.hstack([lqa.C, lqa.D]), sz)
     c = float(np.max(np.abs(lqa.w) * sz, initial=0.0))
     if not c > 0:
         c = float(np.max(np.abs(lqa.W) * np.outer(sz, sz), initial=0.0))

@@ -12,7 +12,7 @@ linearised dynamics as a row of stage ``k``,
 which is exact for the Newton step.  With the rows ``E_k \delta z_k + e_k = 0``
 of stage ``k`` and ``E_{k,u}`` of full row rank, the inputs are parametrised as
 ``δu_k = K^0_k x̂_k + T_k v_k`` (``T_k`` a basis of ``ker E_{k,u}``), which
-:func:`reduce_stage` applies to the stage's homogeneous Jacobian and Hessian:
+:func:`lqempc.newton_rows.reduce_rows` applies to the stage's homogeneous Jacobian and Hessian:
 the recursion then runs in ``(x̂_k, v_k)``, and its pivots are those of the
 reduced Hessian on the face.  Where ``E_{k,u}`` has not full row rank, the
 rows the inputs cannot hold are carried to the stage before
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RowSet", "reduce_stage", "initial_working_set", "update_working_set"]
+__all__ = ["RowSet", "initial_working_set", "update_working_set"]
 
 
 @dataclass
@@ -82,53 +82,6 @@ class RowSet:
             else:
                 out[i] = hz[j - 2 * nx - 2 * nu]
         return out
-
-
-def reduce_stage(Jt: np.ndarray, Ht: np.ndarray, E: np.ndarray, e: np.ndarray, m: int, nx: int,
-                 rtol: float = 1e-10):
-    """The stage's homogeneous ``(Ĵ, Ĥ)`` in ``(x̂, v)`` with ``δu = K⁰x̂ + Tv``; or the reason there is none.
-
-    ``E`` (rows × nz) and ``e`` are the stage's rows ``E δz + e = 0`` in the
-    deviations ``δz = (δx, δu)``; ``x̂ = (δx, 1, …)`` has ``m`` entries.
-    Returns ``(Ĵ_r, Ĥ_r, K⁰, T, E_u⁺)``.
-    """
-    nu = E.shape[1] - nx
-    Ex, Eu = E[:, :nx], E[:, nx:]
-    sel = _selection(Eu)
-    if sel is not None:  # bounds on single inputs, the usual case: no SVD needed
-        cols, signs, fixed = sel
-        pinv = np.zeros((nu, cols.size))
-        pinv[cols, np.arange(cols.size)] = 1.0 / signs
-        T = np.eye(nu)[:, ~fixed]
-    else:
-        U, sv, Vt = np.linalg.svd(Eu, full_matrices=True)
-        if sv.size < E.shape[0] or sv.size == 0 or sv.min() <= rtol * max(1.0, float(sv.max())):
-            return "active rows not independent through the inputs"
-        pinv = Vt[:sv.size].T @ (U.T / sv[:, None])  # E_u⁺ (nu × rows)
-        T = Vt[sv.size:].T  # nu × nv
-    K0 = np.zeros((nu, m))
-    K0[:, :nx] = -pinv @ Ex
-    K0[:, nx] = -pinv @ e
-    nv = T.shape[1]
-    Phi = np.zeros((m + nu, m + nv))
-    Phi[:m, :m] = np.eye(m)
-    Phi[m:, :m] = K0
-    Phi[m:, m:] = T
-    return Jt @ Phi, Phi.T @ Ht @ Phi, K0, T, pinv
-
-
-def _selection(Eu: np.ndarray):
-    """``(columns, signs, fixed inputs)`` when each row of ``E_u`` has one nonzero, in distinct columns (bounds on
-    single inputs, independent); else None."""
-    nz = Eu != 0
-    if Eu.shape[0] == 0 or not np.all(nz.sum(axis=1) == 1):
-        return None
-    cols = np.argmax(nz, axis=1)
-    fixed = np.zeros(Eu.shape[1], bool)
-    fixed[cols] = True
-    if int(fixed.sum()) != cols.size:
-        return None
-    return cols, Eu[np.arange(cols.size), cols], fixed
 
 
 def initial_working_set(rows: RowSet, N: int, mu, mu_bar: np.ndarray, row_scale: "np.ndarray | None" = None) -> np.ndarray:

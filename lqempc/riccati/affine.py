@@ -20,7 +20,7 @@ from ..lq import LQApproximation
 from ..problem import Scheme
 from .nullspace import recursion_for
 
-__all__ = ["AffineLQLaw", "affine_law", "riccati_trajectory", "lq_cost"]
+__all__ = ["AffineLQLaw", "affine_law", "riccati_trajectory", "lq_cost", "inequality_rows"]
 
 
 def riccati_trajectory(lqa: LQApproximation, dx0: np.ndarray, N: int, s: Scheme) -> tuple:
@@ -72,24 +72,9 @@ class AffineLQLaw:
 
     def _row_map(self, runs) -> tuple:
         """The finite inequality rows at every stage (``x_0`` fixed, no ``u_N``) as ``G Δx̂ + g``, and their scale."""
-        lqa, nx = self.lqa, self.lqa.nx
-        nxr = 2 * nx
-        finite = np.isfinite(lqa.g_bar)
-        zvals = np.concatenate([lqa.x_bar, lqa.x_bar, lqa.u_bar, lqa.u_bar, np.zeros(lqa.h_rows)])
-        keep = np.tile(finite, (self.N, 1))
-        keep[0, :nxr] = False
-        keep_N = finite[:nxr]
-
-        def rows(dX, dU):
-            G = dX[:-1] @ lqa.C.T + dU @ lqa.D.T + lqa.g_bar
-            GN = dX[-1] @ lqa.C[:nxr].T + lqa.g_bar[:nxr]
-            return np.concatenate([G[keep], GN[keep_N]])
-
-        vals = [rows(r[0], r[1]) for r in runs]
-        M = np.column_stack([v - vals[0] for v in vals[1:]]) if vals[0].size else np.zeros((0, nx))
-        scale = np.concatenate([np.tile(np.maximum(1.0, np.abs(zvals)), (self.N, 1))[keep],
-                                np.maximum(1.0, np.abs(zvals[:nxr]))[keep_N]])
-        return M, vals[0], scale
+        g, scale = inequality_rows(self.lqa, runs[0][0], runs[0][1])
+        cols = [inequality_rows(self.lqa, r[0], r[1])[0] - g for r in runs[1:]]
+        return (np.column_stack(cols) if g.size else np.zeros((0, self.lqa.nx))), g, scale
 
     def __call__(self, dx0: np.ndarray) -> tuple:
         """``(ΔX, ΔU, λ)`` from ``Δx̂``."""
@@ -104,6 +89,20 @@ class AffineLQLaw:
         M, g, scale = self._rows
         worst = float(np.max(M @ dx0 + g + tol * scale, initial=-np.inf))
         return bool(worst < 0 and np.all(np.isfinite(dX)) and np.all(np.isfinite(dU)))
+
+
+def inequality_rows(lqa: LQApproximation, dX: np.ndarray, dU: np.ndarray) -> tuple:
+    """The LQ-OCP's finite inequality rows ``C Δx_k + D Δu_k + ḡ`` at every stage, stacked, and each row's scale
+    ``max(1, |bound|)``; ``x_0`` is fixed (no state rows at ``k = 0``) and there is no ``u_N``."""
+    nxr = 2 * lqa.nx
+    finite = np.isfinite(lqa.g_bar)
+    keep = np.tile(finite, (dU.shape[0], 1))
+    keep[0, :nxr] = False
+    G = dX[:-1] @ lqa.C.T + dU @ lqa.D.T + lqa.g_bar
+    GN = dX[-1] @ lqa.C[:nxr].T + lqa.g_bar[:nxr]
+    zs = np.maximum(1.0, np.abs(np.concatenate([lqa.x_bar, lqa.x_bar, lqa.u_bar, lqa.u_bar, np.zeros(lqa.h_rows)])))
+    return (np.concatenate([G[keep], GN[finite[:nxr]]]),
+            np.concatenate([np.tile(zs, (dU.shape[0], 1))[keep], zs[:nxr][finite[:nxr]]]))
 
 
 def lq_cost(W, w, PN, pN, dX: np.ndarray, dU: np.ndarray) -> float:

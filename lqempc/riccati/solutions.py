@@ -20,7 +20,7 @@ from ..problem import Scheme, as_scheme, check_horizon
 from ..results import Result
 from ..solution import OCPSolution
 from ..status import Status
-from .affine import affine_law, lq_cost
+from .affine import affine_law, inequality_rows, lq_cost
 from .nullspace import recursion_for
 
 __all__ = ["LQFeedback", "lq_feedback", "riccati_solution"]
@@ -177,17 +177,9 @@ def riccati_solution(lqa: LQApproximation, x0, N: int, scheme, *, tol: float = 1
 
 def _inactive(lqa: LQApproximation, dX: np.ndarray, dU: np.ndarray, tol: float) -> bool:
     """Every finite row of ``g`` strictly satisfied at every stage (``x_0`` fixed, no ``u_N``)."""
-    nx = lqa.nx
-    nxr = 2 * nx
-    G = dX[:-1] @ lqa.C.T + dU @ lqa.D.T + lqa.g_bar
-    G[0, :nxr] = -np.inf
-    GN = dX[-1] @ lqa.C[:nxr].T + lqa.g_bar[:nxr]
-    zvals = np.concatenate([lqa.x_bar, lqa.x_bar, lqa.u_bar, lqa.u_bar, np.zeros(lqa.h_rows)])
-    slack = tol * np.maximum(1.0, np.abs(zvals))
-    finite = np.isfinite(lqa.g_bar)
+    vals, scale = inequality_rows(lqa, dX, dU)
     with np.errstate(invalid="ignore"):
-        worst = max(float(np.max(np.where(finite, G + slack, -np.inf), initial=-np.inf)),
-                    float(np.max(np.where(finite[:nxr], GN + slack[:nxr], -np.inf), initial=-np.inf)))
+        worst = float(np.max(vals + tol * scale, initial=-np.inf))
     return bool(worst < 0 and np.all(np.isfinite(dX)) and np.all(np.isfinite(dU)))
 
 
