@@ -1,6 +1,6 @@
 """Benchmarks of lqempc (a script, not a test).
 
-    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|reproduce|scale|peers|all] [--repeats K]
+    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|reproduce|scale|peers|warm|all] [--repeats K]
 
 Every ratio is measured side by side in one run; medians over ``--repeats``.
 """
@@ -493,10 +493,39 @@ def bench_peers(repeats: int, N: int = 20, steps: int = 30) -> None:
               f"{du:>14.1e} {dc:>10.1e} {dr:>+14.1e} {paths:>24}", flush=True)
 
 
+def bench_warm(repeats: int, steps: int = 40) -> None:
+    """Closed-loop warm starts: the shifted previous solution against the previous solution as it is."""
+    print(f"\nWarm starts, {steps}-step closed loops (simulate_closed_loop), median step time [ms], best of "
+          f"{max(1, repeats // 5)}")
+    print(f"{'model':>24} {'scheme':>6} {'N':>3} {'shift':>8} {'previous':>9} {'ratio':>6} {'max|Δu|':>9}")
+    rows = [("reactor", lq.models.cstr, 13, "ii"), ("reactor chain nx=8", lambda: lq.models.cstr_chain(4), 10, "ii"),
+            ("van de Vusse", lq.models.van_de_vusse, 10, "ii"), ("evaporator", lq.models.evaporator, 10, "ii"),
+            ("reactor", lq.models.cstr, 7, "i"), ("van de Vusse", lq.models.van_de_vusse, 15, "i"),
+            ("reactor", lq.models.cstr, 20, "iii"),
+            ("van de Vusse", lq.models.van_de_vusse, 20, "iii")]
+    for label, make, N, scheme in rows:
+        prob = make()
+        ss = lq.solve_steady_state(prob, n_starts=2)
+        x0 = np.array([1.0, 0.0]) if (scheme, label) == ("i", "reactor") else \
+            np.clip((1.02 if scheme == "i" else 1.05) * ss.x, prob.x_lb, prob.x_ub)
+        solver = lq.OCPSolver(prob, N, scheme, steady_state=ss)
+        med, us = {}, {}
+        for mode in ("shift", "previous"):
+            for _ in range(max(1, repeats // 5)):
+                cl = lq.simulate_closed_loop(prob, x0, N, scheme, steps, steady_state=ss, solver=solver,
+                                             warm_start=mode, fixed_point_tol=None)
+                m = statistics.median(cl.solve_times)
+                med[mode] = min(med.get(mode, np.inf), m)
+                us[mode] = cl.u
+        du = float(np.max(np.abs(us["shift"] - us["previous"])))
+        print(f"{label:>24} {scheme:>6} {N:>3} {1e3 * med['shift']:>8.2f} {1e3 * med['previous']:>9.2f} "
+              f"{med['shift'] / med['previous']:>6.2f} {du:>9.1e}", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "models", "reproduce", "scale",
-                                                      "peers", "all"])
+                                                      "peers", "warm", "all"])
     ap.add_argument("--repeats", type=int, default=15)
     args = ap.parse_args()
     if args.section in ("ocp", "all"):
@@ -511,6 +540,8 @@ def main() -> None:
         bench_models(args.repeats)
     if args.section in ("reproduce", "all"):
         bench_reproduce(args.repeats)
+    if args.section in ("warm", "all"):
+        bench_warm(args.repeats)
     if args.section in ("peers", "all"):
         bench_peers(args.repeats)
     if args.section in ("scale", "all"):

@@ -30,6 +30,7 @@ from .assumptions import AssumptionReport, Check, check_assumptions
 from .invariance import InvarianceResult, adjoint_invariance
 from .turnpike import MultiplierEstimate, estimate_multiplier
 from .closed_loop import ClosedLoop, simulate_closed_loop
+from .invariant_planes import InvariantPlane, InvariantPlanes, invariant_planes
 from .horizon import MinTimeResult, MinTimeSolver, min_time_horizon, min_time_map, min_time_maps
 from .reachable import ReachableSample, reachable_basis, reachable_states
 from .sweep import HorizonStudy, grid_states, sobol_states, stabilizing_horizon
@@ -57,7 +58,7 @@ __all__ = [
     "QuadraticStorage", "quadratic_storage", "LQOCPSolver", "solve_lq_ocp", "LQComparison",
     "compare_lq_nl", "plotting", "AssumptionReport", "Check", "check_assumptions",
     "InvarianceResult", "adjoint_invariance", "MultiplierEstimate", "estimate_multiplier",
-    "ClosedLoop", "simulate_closed_loop", "MinTimeResult", "MinTimeSolver", "min_time_horizon", "min_time_map", "min_time_maps",
+    "ClosedLoop", "simulate_closed_loop", "InvariantPlane", "InvariantPlanes", "invariant_planes", "MinTimeResult", "MinTimeSolver", "min_time_horizon", "min_time_map", "min_time_maps",
     "ReachableSample", "reachable_states", "reachable_basis",
     "HorizonStudy", "grid_states", "sobol_states", "stabilizing_horizon", "storage_for",
     "RiccatiResult", "riccati_recursion", "Convexity", "lq_ocp_convexity", "Convexification", "convexify",

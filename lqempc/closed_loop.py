@@ -75,7 +75,7 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
                          options: Optional[OCPOptions] = None, method: Optional[str] = None,
                          fixed_point_tol: Optional[float] = 1e-10, warm_start: bool = True, orbit=None,
                          phase: int = 0) -> ClosedLoop:
-    """Simulate the EMPC closed loop for up to ``steps`` steps.
+    r"""Simulate the EMPC closed loop for up to ``steps`` steps.
 
     Parameters
     ----------
@@ -96,8 +96,11 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
     fixed_point_tol : float or None
         Stop early once ``|x̂_{i+1} - x̂_i|_∞ <= fixed_point_tol`` (a fixed point
         of the closed loop); ``None`` always runs all steps.
-    warm_start : bool
-        Warm-start each OCP from the shifted previous solution (primal and dual).
+    warm_start : bool or {"shift", "previous"}
+        Warm-start each OCP from the previous solution (primal and dual):
+        ``"shift"`` moves it one stage on, ``"previous"`` keeps it as it is,
+        ``True`` takes the one that suits the scheme (see Notes), ``False``
+        starts cold.
     orbit : PeriodicOrbit, optional
         Run the time-varying scheme along this orbit, its phase advancing by
         one each step from ``phase`` (:func:`lqempc.periodic.simulate_periodic_closed_loop`;
@@ -109,6 +112,26 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
     -------
     ClosedLoop
         A failed OCP ends the run with ``success=False`` and ``failed_step``.
+
+    Notes
+    -----
+    With ``warm_start=True`` scheme (iii) starts from the shifted solution,
+    schemes (i) and (ii) from the previous solution unshifted.  In (iii) the
+    adjoint stays at :math:`\bar\lambda` up to the end of the horizon (the
+    paper's point): the optimal tail sits at the turnpike, and the shift
+    appends what the next solution has there.  In (ii) the adjoint falls from
+    :math:`\bar\lambda` to :math:`\lambda_N = 0` on a leaving arc, in (i) it
+    ends at the free terminal multiplier on an arriving arc; the shift moves
+    that arc one stage early, while the previous solution has it in place and
+    differs from the next one only by the step in :math:`\hat x` (the first
+    Newton step is then the tangential predictor).  Median step,
+    Newton–Riccati, shifted → previous solution (``python analysis/bench.py
+    --section warm``): scheme (ii) reactor (N = 13) 1.12 → 0.52 ms, reactor
+    chain nx = 8 (N = 10) 1.55 → 1.24 ms, van de Vusse (N = 10) 12.5 → 4.9 ms,
+    evaporator (N = 10) 11.7 → 2.9 ms; scheme (i) van de Vusse (N = 15) 45 →
+    9.5 ms, reactor (N = 7) 0.62 → 0.55 ms; scheme (iii) at N = 20 the shift
+    is the faster one (reactor 0.32 against 0.39 ms, van de Vusse 8.7 against
+    8.9 ms).
 
     Examples
     --------
@@ -132,6 +155,8 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
                                              warm_start=warm_start)
     N = check_horizon(N)
     s = as_scheme(scheme)
+    if warm_start not in (True, False, "shift", "previous"):
+        raise ModelError(f"warm_start must be True, False, 'shift' or 'previous', got {warm_start!r}")
     x = check_state(prob, x0)
     steps = check_steps(steps)
     ss = steady_state if steady_state is not None else default_steady_state(prob)
@@ -157,7 +182,7 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
         x_next = np.clip(x_next, prob.x_lb, prob.x_ub)
         us.append(u.copy())
         xs.append(x_next)
-        guess = shift_solution(sol) if warm_start else None
+        guess = _next_guess(sol, warm_start, s)
         if fixed_point_tol is not None and np.max(np.abs(x_next - x)) <= fixed_point_tol:
             early = True
             x = x_next
@@ -168,3 +193,12 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
     return ClosedLoop(x=X, u=U, success=failed is None, deviation=float(np.linalg.norm(X[-1] - ss.x)),
                       statuses=tuple(statuses), solvers=tuple(solvers), failed_step=failed,
                       stopped_early=early, solve_times=np.array(times), scheme=s, N=N)
+
+
+def _next_guess(sol, warm_start, scheme: Scheme):
+    """The next OCP's warm start from this solution (see :func:`simulate_closed_loop`, Notes)."""
+    if warm_start is False:
+        return None
+    if warm_start == "previous" or (warm_start is True and scheme is not Scheme.LINEAR_PENALTY):
+        return sol
+    return shift_solution(sol)

@@ -340,7 +340,9 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, *, steady_state: Optional[S
     leave the state bounds are skipped; initial states for which either
     problem fails (scheme (i) from states that cannot reach :math:`\bar x`)
     are listed in ``failures`` and left out of the errors, and so are radii at
-    which the active set changes along a direction.
+    which the active set changes along a direction.  The LQ-OCP is solved
+    first: where it fails, the nonlinear OCP is not solved (there would be
+    nothing to compare), and the failure lists the LQ-OCP's status.
 
     Examples
     --------
@@ -393,20 +395,25 @@ class _Sweep:
             x0 = ss.x + r * sc.x * d
             if np.any(x0 < prob.x_lb) or np.any(x0 > prob.x_ub):
                 continue
+            b = self.lq.solve(x0)
+            if not b.success:  # nothing to compare: the nonlinear OCP is not solved here
+                self._failed(i, j, r, d, "lq", b, "; the nonlinear OCP was not solved (nothing to compare)")
+                continue
             # not in scheme (i): its x_N = x̄ is rank-deficient wherever (A, B) has uncontrollable
             # modes, and a failing warm-started SQP there spends seconds in qrqp before Ipopt takes over
             a = self.nl.solve(x0, warm_start=prev if self.s is not Scheme.TERMINAL_EQUALITY else None)
             if not a.success and prev is not None:
                 a = self.nl.solve(x0)
             prev = a if a.success else None
-            b = self.lq.solve(x0)
-            bad = [(name, sol) for name, sol in (("nonlinear", a), ("lq", b)) if not sol.success]
-            for name, sol in bad:
-                self.failures.append({"radius": float(r), "direction": d.tolist(), "problem": name,
-                                      "status": str(sol.status), "message": sol.message, "order": (i, j)})
-            if not bad:
+            if a.success:
                 rows.append((i, r, d, a, b))
+            else:
+                self._failed(i, j, r, d, "nonlinear", a, "")
         self._record(j, rows)
+
+    def _failed(self, i: int, j: int, r: float, d: np.ndarray, name: str, sol, note: str) -> None:
+        self.failures.append({"radius": float(r), "direction": d.tolist(), "problem": name,
+                              "status": str(sol.status), "message": sol.message + note, "order": (i, j)})
 
     def _record(self, j: int, rows: list) -> None:
         if not rows:

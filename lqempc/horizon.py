@@ -35,6 +35,10 @@ class MinTimeResult(Result):
     tol : float
     statuses : dict
         Ipopt status per horizon.
+    excluded_below : int
+        Every ``N < excluded_below`` is proved out of reach by an invariant
+        hyperplane (:func:`lqempc.invariant_planes`), without a phase-1
+        solve; ``N_max + 1`` when all of them are.
 
     Examples
     --------
@@ -48,6 +52,7 @@ class MinTimeResult(Result):
     distances: dict
     tol: float
     statuses: dict
+    excluded_below: int = 0
 
 
 class MinTimeSolver:
@@ -112,6 +117,17 @@ class MinTimeSolver:
                       "bound_relax_factor": 0.0}
         self._opts.update(self.options.ipopt)
 
+    @property
+    def certificate(self):
+        """The model's invariant hyperplanes (:func:`lqempc.invariant_planes`), found once; none when
+        ``options.certify`` is off."""
+        from .invariant_planes import InvariantPlanes, invariant_planes
+
+        if "_certificate" not in self.__dict__:
+            self._certificate = (invariant_planes(self.prob, self.ss) if self.options.certify
+                                 else InvariantPlanes((), ()))
+        return self._certificate
+
     def _solver(self, N: int):
         """The phase-1 NLP of horizon ``N``, built once per solver object (:mod:`lqempc.cache`)."""
         from .cache import cached, make_key
@@ -156,27 +172,44 @@ class MinTimeSolver:
             if not (tol > 0 and np.isfinite(tol)):
                 raise ModelError(f"tol must be a positive number, got {tol!r}")
         dist, stat = {}, {}
-        return [_bisect(lambda N: self.distance(x0, N), float(np.max(np.abs(x0 - self.ss.x))), N_max, tol,
-                        dist, stat) for tol in tols]
+        cert, d0 = self.certificate, float(np.max(np.abs(x0 - self.ss.x)))
+        return [_bisect(lambda N: self.distance(x0, N), d0, N_max, tol, dist, stat,
+                        cert.first_horizon(x0, tol, N_max, self.ss.x) if cert.planes and d0 > tol else 0)
+                for tol in tols]
 
 
-def _bisect(distance, d0: float, N_max: int, tol: float, dist: dict, stat: dict) -> MinTimeResult:
-    """Bisection over ``N`` for ``d(N) <= tol``, filling (and reusing) ``dist`` and ``stat``."""
+def _bisect(distance, d0: float, N_max: int, tol: float, dist: dict, stat: dict, first: int = 0) -> MinTimeResult:
+    """Bisection over ``N`` for ``d(N) <= tol``, filling (and reusing) ``dist`` and ``stat``.
+
+    Every ``N < first`` is known to be out of reach (a certificate); the
+    search then steps up from ``first + 1`` (then 2, 4, … horizons further)
+    instead of solving ``N_max`` first: a certificate's bound is usually one
+    or two steps short of the answer.
+    """
 
     def reach(N):
         if N not in dist:
             dist[N], stat[N] = distance(N)
         return dist[N] <= tol
 
+    def result(N):
+        return MinTimeResult(N, dict(dist), tol, dict(stat), first)
+
     if d0 <= tol:
         return MinTimeResult(0, {0: d0}, tol, {})
-    if not reach(N_max):
-        return MinTimeResult(None, dict(dist), tol, dict(stat))
-    # the bracket from the distances known (another tolerance's bisection): d(N) is monotone in N
-    lo = max([n for n, d in dist.items() if n < N_max and not d <= tol], default=0)
-    hi = min([n for n, d in dist.items() if d <= tol], default=N_max)
-    if not lo < hi:
-        lo, hi = 0, N_max
+    if first > N_max:
+        return result(None)
+    if not any(d <= tol for d in dist.values()):
+        if first == 0 and not reach(N_max):
+            return result(None)
+        step, N = 1, min(first + 1, N_max)
+        while first > 0 and not reach(N):
+            if N == N_max:
+                return result(None)
+            N, step = min(N_max, N + step), 2 * step
+    # the bracket from the distances known (another tolerance's search): d(N) is monotone in N
+    hi = min(n for n, d in dist.items() if d <= tol)
+    lo = max([max(first - 1, 0)] + [n for n, d in dist.items() if n < hi and not d <= tol])
     # invariant: not reachable at lo (or lo = 0), reachable at hi
     while hi - lo > 1:
         mid = (lo + hi) // 2
@@ -184,7 +217,7 @@ def _bisect(distance, d0: float, N_max: int, tol: float, dist: dict, stat: dict)
             hi = mid
         else:
             lo = mid
-    return MinTimeResult(hi, dict(dist), tol, dict(stat))
+    return result(hi)
 
 
 def phase1_nlp(prob: EconomicOCP, x_bar: np.ndarray, N: int, ipopt: dict) -> tuple:

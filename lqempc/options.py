@@ -147,6 +147,9 @@ class MinTimeOptions(_Options):
     ----------
     ipopt : dict
         Extra Ipopt options.
+    certify : bool
+        Exclude horizons by invariant hyperplanes (:func:`lqempc.invariant_planes`)
+        before any phase-1 solve; ``False`` solves every horizon the search asks for.
 
     Examples
     --------
@@ -156,6 +159,9 @@ class MinTimeOptions(_Options):
     """
 
     ipopt: Mapping[str, Any] = field(default_factory=dict)
+    certify: bool = True
 
     def __post_init__(self) -> None:
         self._freeze_dicts("ipopt")
+        if not isinstance(self.certify, bool):
+            raise ModelError(f"certify must be True or False, got {self.certify!r}")

@@ -136,9 +136,27 @@ def _tolerance_table(rep: dict, not_computed: str) -> list[str]:
     kind = _KIND.get(samp.get("kind", "grid"), samp.get("kind"))
     L = [f"Scheme (i), how the reachability tolerance decides the answer ({kind} sample of "
          f"{samp.get('count', '?')} initial states; {samp.get('note', 'state box')}):", ""]
-    rows = [[f"{d['tol']:.0e}", f"{d['feasible']} of {d['of']}", num(d["N_max_feasible"])]
-            for d in rep["min_time_tolerance"]]
-    return L + table(["tol on |x_N − x̄|∞", "feasible states", "largest N over feasible states"], rows) + [""]
+    rows = [[f"{d['tol']:.0e}", f"{d['feasible']} of {d['of']}", num(d["N_max_feasible"]),
+             num(d.get("proved_unreachable"))] for d in rep["min_time_tolerance"]]
+    L += table(["tol on |x_N − x̄|∞", "feasible states", "largest N over feasible states",
+                "proved out of reach without an NLP"], rows) + [""]
+    return L + _planes_note(rep.get("invariant_planes"))
+
+
+def _planes_note(cert) -> list[str]:
+    """What the invariant-plane certificate (:func:`lqempc.invariant_planes`) proved, or why it declined."""
+    if not cert:
+        return []
+    if cert["planes"]:
+        names = ", ".join(f"`{p}`" for p in cert["planes"])
+        return [f"The hyperplane {names} of an uncontrollable mode is invariant under f, and so is its "
+                "complement (proved exactly; `lqempc.invariant_planes`): from a state off it, the distance to x̄ "
+                "after N steps is bounded below in closed form. The last column counts the states that bound "
+                "settles for every N ≤ N_max; the rest were decided by phase-1 problems.", ""]
+    if cert["declined"]:
+        return ["No invariant hyperplane was proved (" + "; ".join(cert["declined"]) + "): every state was "
+                "decided by phase-1 problems.", ""]
+    return []
 
 
 def table1_section(rep: dict, paper: bool, not_computed) -> list[str]:

@@ -113,15 +113,15 @@ def stage_figures(ctx: StudyContext) -> None:
         raise RuntimeError("no figure could be drawn: " + "; ".join(f"{k}: {v}" for k, v in failed.items()))
 
 
-STAGES = (  # weights: the share of a reactor study's time each stage took (for the ETA)
-    Stage("steady state", stage_steady_state, (), 0.5),
-    Stage("assumptions", stage_assumptions, ("steady state",), 1.0),
-    Stage("LQ vs NL", stage_lq_vs_nl, ("steady state",), 0.5),
-    Stage("invariance", stage_invariance, ("steady state",), 0.3),
-    Stage("min-time (i)", stage_min_time, ("steady state",), 12.0),
-    Stage("closed loops (i)", stage_closed_loops_i, ("steady state", "min-time (i)"), 3.0),
-    Stage("closed loops (ii)", stage_closed_loops_ii, ("steady state",), 4.0),
-    Stage("closed loops (iii)", stage_closed_loops_iii, ("steady state",), 1.0),
-    Stage("periodic operation", stage_periodic, ("steady state",), 2.0),
+STAGES = (  # weights: seconds each stage of the reactor's study took on 2 cores (for the ETA)
+    Stage("steady state", stage_steady_state, (), 0.4),
+    Stage("assumptions", stage_assumptions, ("steady state",), 0.1),
+    Stage("LQ vs NL", stage_lq_vs_nl, ("steady state",), 0.3),
+    Stage("invariance", stage_invariance, ("steady state",), 0.1),
+    Stage("min-time (i)", stage_min_time, ("steady state",), 4.0),
+    Stage("closed loops (i)", stage_closed_loops_i, ("steady state", "min-time (i)"), 1.0),
+    Stage("closed loops (ii)", stage_closed_loops_ii, ("steady state",), 3.5),
+    Stage("closed loops (iii)", stage_closed_loops_iii, ("steady state",), 0.7),
+    Stage("periodic operation", stage_periodic, ("steady state",), 0.5),
     Stage("figures", stage_figures, ("steady state",), 2.0),
 )

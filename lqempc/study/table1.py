@@ -100,6 +100,7 @@ def fit_quality(fit: dict, dev: dict) -> dict:
 
 def stage_min_time(ctx: StudyContext) -> None:
     from ..horizon import min_time_maps
+    from ..invariant_planes import invariant_planes
 
     st = ctx.settings
     G, desc = min_time_states(ctx)
@@ -110,12 +111,16 @@ def stage_min_time(ctx: StudyContext) -> None:
     dep = []
     tols = (st.tol,) + tuple(t for t in st.tol_sweep if t != st.tol)
     maps = min_time_maps(ctx.prob, G, st.N_max, tols, steady_state=ctx.ss, executor=ctx.executor, quiet=ctx.quiet)
+    cert = invariant_planes(ctx.prob, ctx.ss)
+    ctx.rep["invariant_planes"] = {"planes": [p.label for p in cert.planes], "declined": list(cert.declined)}
     for tol in tols:
         mt = maps[float(tol)]
         if tol == st.tol:
             ctx.rep["min_time"] = [{"x0": G[j].tolist(), "N": r.N} for j, r in enumerate(mt)]
         feas = [r.N for r in mt if r.N is not None]
-        dep.append({"tol": tol, "feasible": len(feas), "of": len(G), "N_max_feasible": max(feas) if feas else None})
+        proved = sum(r.N is None and r.excluded_below > st.N_max for r in mt)
+        dep.append({"tol": tol, "feasible": len(feas), "of": len(G), "N_max_feasible": max(feas) if feas else None,
+                    "proved_unreachable": proved})
     ctx.rep["min_time_tolerance"] = dep
 
 
