@@ -278,13 +278,10 @@ def kkt_residuals(nw: "RiccatiNewton", x0, X, lam, mu, nu, st: Stages, W) -> tup
     du = st.G + np.einsum("kij,ki->kj", st.J, lam[1:])  # ∇ℓ + [A B]ᵀ λ_{k+1}
     du[:, :nx] -= lam[:-1]
     dN = nw.qN - lam[-1]
-    for k in np.nonzero(mu.any(axis=1))[0]:
-        j = np.nonzero(mu[k])[0]
-        Gz = nw.rows.jacobian(j, st.hz_at(k, N))
-        if k < N:
-            du[k] += Gz.T @ mu[k, j]
-        else:
-            dN = dN + Gz[:, :nx].T @ mu[k, j]
+    if mu.any():  # + G_zᵀ μ at every stage
+        Gr = st.row_jacobians(nw.rows, N)
+        du += np.einsum("kjz,kj->kz", Gr[:N], mu[:N])
+        dN = dN + Gr[N, :, :nx].T @ mu[N]
     if nu is not None:  # x_N = x̄ with multiplier ν
         pr = max(pr, np.abs(X[-1] - nw.ss.x).max())
         dN = dN + nu

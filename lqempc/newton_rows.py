@@ -96,6 +96,8 @@ def row_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> tuple:
     """``(μ, λ, ν)`` of the step: the forward sweep of the rows' multipliers, then the Euler–Lagrange adjoints
     (``ν``: the multiplier of ``x_N = x̄`` when it is held as rows, else None)."""
     nx, N, m = step.nx, step.N, step.m
+    if not step.terminal_rows and all(sr is None or sr.n_carried == 0 for sr in rows):
+        return _independent_costates(step, rows, Jt, Ht, Ps, Xh, dU, st)
     mu = np.zeros((N + 1, step.rows.ng))
     nu_t = np.zeros(nx) if step.terminal_rows else None
     eta = np.zeros(0)  # the multipliers of stage k's remainder (η_0 = 0 at the fixed x_0)
@@ -124,3 +126,30 @@ def row_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> tuple:
         lam[k] = Jt[k][:nx, :nx].T @ lam[k + 1] + (Ht[k] @ zh)[:nx] + \
             step.rows.jacobian(idx, st.hz_at(k, N))[:, :nx].T @ mu[k, idx]
     return mu, lam, nu_t
+
+
+def _independent_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> tuple:
+    """:func:`row_costates` where no stage carries rows (every ``η_k = 0``): the input stationarity of each
+    stage alone fixes its rows' multipliers, and the stages' products are stacked."""
+    nx, N, m = step.nx, step.N, step.m
+    Ps = np.asarray(Ps)
+    zh = np.concatenate([Xh[:N], dU], axis=1)
+    Hz = np.einsum("kab,kb->ka", Ht, zh)
+    r_u = (Hz + np.einsum("kba,kb->ka", Jt, np.einsum("kab,kb->ka", Ps[1:], Xh[1:])))[:, m:]
+    mu = np.zeros((N + 1, step.rows.ng))
+    for k, sr in enumerate(rows):
+        if sr is not None:
+            nuF = -(sr.pinv.T @ r_u[k]) / sr.scale  # unscaled rows
+            mu[k, sr.own] = nuF[:sr.own.size]
+            mu[k + 1, sr.nxt] = nuF[sr.own.size:]
+    b = Hz[:, :nx]
+    if mu.any():
+        GTmu = np.einsum("kjz,kj->kz", st.row_jacobians(step.rows, N), mu)[:, :nx]
+        b = b + GTmu[:N]
+    else:
+        GTmu = np.zeros((N + 1, nx))
+    lam = np.zeros((N + 1, nx))
+    lam[N] = Ps[N][:nx] @ Xh[N] + GTmu[N]
+    for k in range(N - 1, -1, -1):
+        lam[k] = Jt[k][:nx, :nx].T @ lam[k + 1] + b[k]
+    return mu, lam, None

@@ -17,10 +17,18 @@ class Stages:
     """One evaluation of every stage: ``F`` (f), ``J`` ([A B]), ``G`` (∇ℓ), ``H`` (Lagrangian Hessian),
     ``cost``, ``h``, ``hz`` (∂h/∂z), ``hN``, ``hzN`` (at ``(x_N, u_N)``) and ``g`` (every row of g)."""
 
-    __slots__ = ("F", "J", "G", "H", "cost", "h", "hz", "hN", "hzN", "g")
+    __slots__ = ("F", "J", "G", "H", "cost", "h", "hz", "hN", "hzN", "g", "_Gr")
 
     def hz_at(self, k: int, N: int) -> np.ndarray:
         return self.hzN if k == N else (self.hz[k] if self.hz is not None else np.zeros((0, 1)))
+
+    def row_jacobians(self, rows: RowSet, N: int) -> np.ndarray:
+        """``∂g/∂z`` of every row at every stage (:meth:`RowSet.jacobians`), computed once per evaluation."""
+        try:
+            return self._Gr
+        except AttributeError:
+            self._Gr = rows.jacobians(self.hz, self.hzN, N)
+            return self._Gr
 
 
 class StageModel:

@@ -13,6 +13,7 @@ import numpy as np
 from .newton_stages import Stages
 from .problem import Scheme
 from .riccati.homogeneous import CompiledBackward, CompiledForward, backward, backward_list
+from .newton_batch import reduced_batched
 from .newton_rows import StageRows, homogeneous_rows, reduce_rows, row_costates
 from .stage_rows import RowSet
 
@@ -31,16 +32,32 @@ class NewtonStep:
         # from stage N - 1 (pivots of the reduced Hessian on {x_N = x̄}: exact); see RiccatiNewton
         self.te, self.terminal_rows = te and not terminal_rows, te and terminal_rows
         self.m = nx + 1 + (nx if self.te else 0)  # dimension of x̂
-        self._compiled = None  # built on the first unconstrained step (False: the numpy recursion)
-        self._forward = None  # the compiled forward pass, beside it
+        self._by_width = None  # compiled recursions by free-input width (False: the numpy recursion)
 
     def _backward(self, Jt, Ht, Pt, Jr, Hr, red):
         if any(r is not None for r in red):
-            return backward_list(Jr, Hr, Pt)
-        if self._compiled is None:
-            self._compiled = CompiledBackward(self.N, self.m, self.nu) if CompiledBackward.applies(self.m, self.nu) \
-                else False
-        return backward(Jt, Ht, Pt, self._compiled or None)
+            nv = self._uniform(Jr, red)
+            if nv is None:
+                return backward_list(Jr, Hr, Pt)
+            return backward(np.asarray(Jr), np.asarray(Hr), Pt, self._compiled_for(nv)[0] or None)
+        return backward(Jt, Ht, Pt, self._compiled_for(self.nu)[0] or None)
+
+    def _uniform(self, Jr, red):
+        """The free-input width shared by every stage, each reduced; None where they differ."""
+        if any(r is None for r in red):
+            return None
+        widths = {J.shape[1] for J in Jr}
+        return widths.pop() - self.m if len(widths) == 1 else None
+
+    def _compiled_for(self, nv: int):
+        """``(CompiledBackward, CompiledForward)`` of stages with ``nv`` free inputs (False where numpy is faster)."""
+        if self._by_width is None:
+            self._by_width = {}
+        if nv not in self._by_width:
+            ok = CompiledBackward.applies(self.m, nv)
+            self._by_width[nv] = (CompiledBackward(self.N, self.m, nv) if ok else False,
+                                  CompiledForward(self.N, self.m, nv, self.nx) if ok else False)
+        return self._by_width[nv]
 
     def pivots_positive(self, st: Stages, X, W: np.ndarray) -> bool:
         """The reduced Hessian on the face of ``W`` is positive definite (one backward pass)."""
@@ -76,13 +93,17 @@ class NewtonStep:
         if C0.shape[0] and np.abs(C0 @ xh).max() > 1e-9 * max(1.0, float(np.abs(C0).max())):
             return ("x_N = x̄ not reachable with the working set's rows" if self.terminal_rows else
                     "the working set's rows cannot all hold from x̂ (to first order)")
-        if self._compiled and all(r is None for r in red):  # small unreduced stages: compiled, as the backward
-            if self._forward is None:
-                self._forward = CompiledForward(N, m, self.nu, nx)
-            Xh, dU, lam = self._forward(xh, Jt, np.asarray(Ks), np.asarray(Ps))
+        nv = self.nu if all(r is None for r in red) else self._uniform(Jr, red)
+        fwd = self._compiled_for(nv)[1] if nv is not None else False
+        lam = None
+        if fwd and nv == self.nu and all(r is None for r in red):  # small unreduced stages: compiled
+            Xh, dU, lam = fwd(xh, Jt, np.asarray(Ks), np.asarray(Ps))
+        elif fwd:  # every stage reduced to the same width: compiled in (x̂, v), then δu = K⁰x̂ + Tv
+            Xh, V, _ = fwd(xh, np.asarray(Jr), np.asarray(Ks), np.asarray(Ps))
+            K0, T = np.asarray([r[0] for r in red]), np.asarray([r[1] for r in red])
+            dU = np.einsum("kum,km->ku", K0, Xh[:N]) + np.einsum("kuv,kv->ku", T, V)
         else:
             Xh, dU = forward(xh, Ks, Jr, red, m, self.nu)
-            lam = None
         if W.any() or self.terminal_rows:  # rows held: their multipliers, and the adjoints with them
             mu, lam, nu_rows = row_costates(self, rows, Jt, Ht, Ps, Xh, dU, st)
             nu_t = nu_rows if self.terminal_rows else nu_t
@@ -148,6 +169,10 @@ def reduced(step: "NewtonStep", st: Stages, X, W: np.ndarray):
     the stage before (:mod:`lqempc.newton_rows`); ``C_0`` is what reaches the
     fixed ``x_0``, a condition ``C_0 x̂_0 = 0``."""
     Jt, Ht, Pt, c = homogeneous(step, X, st)
+    if W.any() and not step.terminal_rows:  # every stage at once, where none carries rows back
+        b = reduced_batched(step, st, W, Jt, Ht, c)
+        if b is not None:
+            return (Jt, Ht, Pt) + b + (np.zeros((0, step.m)),)
     cons = stage_constraints(step, st, W, c) if W.any() or step.terminal_rows else [None] * step.N
     m, nx = step.m, step.nx
     Jr, Hr, red, rows = list(Jt), list(Ht), [None] * step.N, [None] * step.N

@@ -66,6 +66,17 @@ class RowSet:
             gv[bad] = -np.inf
         return gv
 
+    def jacobians(self, hz: "np.ndarray | None", hzN: np.ndarray, N: int) -> np.ndarray:
+        """``∂g/∂z`` of every row at every stage, ``(N+1, ng, nz)``: the bounds' constant rows, ``h``'s from
+        ``hz`` (``(N, nh, nz)``) and ``hzN`` (at ``k = N``)."""
+        nx, nu = self.nx, self.nu
+        nb = 2 * nx + 2 * nu
+        G = np.zeros((N + 1, self.ng, nx + nu))
+        G[:, :nb] = self.jacobian(np.arange(nb), np.zeros((0, nx + nu)))
+        if self.nh:
+            G[:N, nb:], G[N, nb:] = hz, hzN
+        return G
+
     def jacobian(self, rows: np.ndarray, hz: np.ndarray) -> np.ndarray:
         """``∂g_j/∂z`` of the given rows at one stage (``hz``: ``∂h/∂z`` there, ``(nh, nz)``)."""
         nx, nu = self.nx, self.nu

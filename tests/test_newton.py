@@ -251,22 +251,27 @@ def test_working_set_update_equals_the_stage_by_stage_rule():
         assert (W1 == W2).all()
 
 
-def test_rows_carried_back_equal_the_dense_kkt_step():
-    """The jacketed CSTR's solution holds three rows at one stage (the feed at its bound, the jacket's h, and
-    T <= T_max at the next stage) on two inputs: the step carries the remainder to the earlier stages.  Its
-    primal step, adjoints and the rows' multipliers against the dense KKT system of the same step with the
-    working set's rows as equalities at their own stages (written here in SX, solved densely)."""
-    prob = lq.models.jacketed_cstr()
+@pytest.mark.parametrize("model, carried", [("jacketed_cstr", True), ("evaporator", False), ("van_de_vusse", False)])
+def test_rows_held_equal_the_dense_kkt_step(model, carried):
+    """A Newton step with the working set of Ipopt's solution, against the dense KKT system of the same step
+    with the working set's rows as equalities at their own stages (written here in SX, solved densely): its
+    primal step, adjoints and the rows' multipliers.  The jacketed CSTR holds three rows at one stage (the feed
+    at its bound, the jacket's h, and T <= T_max at the next stage) on two inputs: the step carries the
+    remainder to the earlier stages.  The evaporator (X₂ >= 25) and van de Vusse (Q̇_K <= 0) hold one row a
+    stage, every stage at once (:mod:`lqempc.newton_batch`)."""
+    from lqempc.newton_batch import reduced_batched
+    from lqempc.newton_step import homogeneous, reduced
+
+    prob = getattr(lq.models, model)()
     ss = lq.solve_steady_state(prob, n_starts=2)
     sc = lq.linearize(prob, ss).scaling
-    x0 = np.clip(ss.x + 0.05 * sc.x * np.array([1.0, -1.0]), prob.x_lb, prob.x_ub)
+    x0 = np.clip(ss.x + 0.05 * sc.x * np.where(np.arange(prob.nx) % 2, -1.0, 1.0), prob.x_lb, prob.x_ub)
     N = 20
     ref = lq.solve_ocp(prob, x0, N, "iii", steady_state=ss, method="ipopt")
     assert ref.success
     nw = RiccatiNewton(prob, N, Scheme.LINEAR_PENALTY, ss)
     W = nw.initial_working_set(ref.mu)
-    from lqempc.newton_step import reduced
-
+    assert W.any()
     rng = np.random.default_rng(3)
     X = ref.x + 1e-4 * rng.standard_normal(ref.x.shape) * sc.x
     X[0] = x0
@@ -274,7 +279,9 @@ def test_rows_carried_back_equal_the_dense_kkt_step():
     lam, mu = ref.lam, np.where(W, ref.mu, 0.0)
     st = nw._evaluate(X, U, lam, mu, None)
     rows = reduced(nw.step, st, X, W.copy())[6]
-    assert any(r is not None and r.n_carried for r in rows)  # rows are carried back here
+    assert any(r is not None and r.n_carried for r in rows) == carried  # rows are carried back, or not
+    Jt, Ht, _, c = homogeneous(nw.step, X, st)
+    assert (reduced_batched(nw.step, st, W, Jt, Ht, c) is None) == carried  # every stage at once where none carries
     step = nw.step(x0, X, st, W.copy())
     assert not isinstance(step, str), step
     dX, dU, lam_new, mu_new, _ = step
@@ -297,8 +304,8 @@ def test_rows_carried_back_equal_the_dense_kkt_step():
     K = np.block([[H, Jg.T], [Jg, np.zeros((m, m))]])
     sol = np.linalg.solve(K, -np.concatenate([gJ.ravel(), gv.ravel()]))
     dw, dual = sol[:n], sol[n:]
-    np.testing.assert_allclose(dX, dw[:(N + 1) * nx].reshape(N + 1, nx), atol=1e-8 * np.abs(dw).max() + 1e-12,
-                               rtol=1e-6)
+    dXd = dw[:(N + 1) * nx].reshape(N + 1, nx)
+    np.testing.assert_allclose(dX / sc.x, dXd / sc.x, atol=1e-8 * np.abs(dXd / sc.x).max() + 1e-12, rtol=1e-6)
     np.testing.assert_allclose(dU / sc.u, dw[(N + 1) * nx:].reshape(N, nu) / sc.u, atol=1e-8)
     lam_d = dual[:(N + 1) * nx].reshape(N + 1, nx)
     np.testing.assert_allclose(lam_new, lam_d, rtol=1e-6, atol=1e-9 * np.abs(lam_d).max())
