@@ -43,7 +43,12 @@ same NLP in stage-wise order solved by Ipopt and by FATROP:
   by orders of magnitude), and Ipopt solves those steps.
 - The evaporator: Newton–Riccati and Ipopt end at different local minima
   (Δu 0.3 of the range); the closed loop of Newton–Riccati's earns 1 % more
-  over 30 steps (the bench's "Δclosed loop").
+  over 30 steps (the bench's "Δclosed loop").  With ``X₂ ≥ 25`` held at
+  every stage, its 4.8 ms step spent 2.9 ms reducing the stages one by one;
+  where no stage carries rows back they are reduced all at once
+  (:mod:`lqempc.newton_batch`), their multipliers and the residuals' row
+  terms stacked, and the recursions compiled for the reduced width: 1.6 ms
+  (FATROP 1.8 ms), van de Vusse 9.0 → 6.6 ms (FATROP 15.2 ms).
 
 Written here by hand, not taken from a QP solver, because none of those
 CasADi offers fitted the interior case when measured (nx = 64, N = 20 on

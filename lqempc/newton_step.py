@@ -17,7 +17,7 @@ from .newton_batch import reduced_batched
 from .newton_rows import StageRows, homogeneous_rows, reduce_rows, row_costates
 from .stage_rows import RowSet
 
-__all__ = ["NewtonStep", "homogeneous", "stage_constraints", "reduced", "terminal_multiplier", "forward"]
+__all__ = ["NewtonStep", "Recursions", "homogeneous", "stage_constraints", "reduced", "terminal_multiplier", "forward"]
 
 
 class NewtonStep:
@@ -32,32 +32,7 @@ class NewtonStep:
         # from stage N - 1 (pivots of the reduced Hessian on {x_N = x̄}: exact); see RiccatiNewton
         self.te, self.terminal_rows = te and not terminal_rows, te and terminal_rows
         self.m = nx + 1 + (nx if self.te else 0)  # dimension of x̂
-        self._by_width = None  # compiled recursions by free-input width (False: the numpy recursion)
-
-    def _backward(self, Jt, Ht, Pt, Jr, Hr, red):
-        if any(r is not None for r in red):
-            nv = self._uniform(Jr, red)
-            if nv is None:
-                return backward_list(Jr, Hr, Pt)
-            return backward(np.asarray(Jr), np.asarray(Hr), Pt, self._compiled_for(nv)[0] or None)
-        return backward(Jt, Ht, Pt, self._compiled_for(self.nu)[0] or None)
-
-    def _uniform(self, Jr, red):
-        """The free-input width shared by every stage, each reduced; None where they differ."""
-        if any(r is None for r in red):
-            return None
-        widths = {J.shape[1] for J in Jr}
-        return widths.pop() - self.m if len(widths) == 1 else None
-
-    def _compiled_for(self, nv: int):
-        """``(CompiledBackward, CompiledForward)`` of stages with ``nv`` free inputs (False where numpy is faster)."""
-        if self._by_width is None:
-            self._by_width = {}
-        if nv not in self._by_width:
-            ok = CompiledBackward.applies(self.m, nv)
-            self._by_width[nv] = (CompiledBackward(self.N, self.m, nv) if ok else False,
-                                  CompiledForward(self.N, self.m, nv, self.nx) if ok else False)
-        return self._by_width[nv]
+        self.recursions = Recursions(N, self.m, nu, nx)
 
     def pivots_positive(self, st: Stages, X, W: np.ndarray) -> bool:
         """The reduced Hessian on the face of ``W`` is positive definite (one backward pass)."""
@@ -78,7 +53,7 @@ class NewtonStep:
         if isinstance(r, str):
             return r
         Jt, Ht, Pt, Jr, Hr, red, rows, C0 = r
-        back = self._backward(Jt, Ht, Pt, Jr, Hr, red)
+        back = self.recursions.backward(Jt, Ht, Pt, Jr, Hr, red)
         if isinstance(back, str):
             return back
         Ps, Ks = back
@@ -93,17 +68,7 @@ class NewtonStep:
         if C0.shape[0] and np.abs(C0 @ xh).max() > 1e-9 * max(1.0, float(np.abs(C0).max())):
             return ("x_N = x̄ not reachable with the working set's rows" if self.terminal_rows else
                     "the working set's rows cannot all hold from x̂ (to first order)")
-        nv = self.nu if all(r is None for r in red) else self._uniform(Jr, red)
-        fwd = self._compiled_for(nv)[1] if nv is not None else False
-        lam = None
-        if fwd and nv == self.nu and all(r is None for r in red):  # small unreduced stages: compiled
-            Xh, dU, lam = fwd(xh, Jt, np.asarray(Ks), np.asarray(Ps))
-        elif fwd:  # every stage reduced to the same width: compiled in (x̂, v), then δu = K⁰x̂ + Tv
-            Xh, V, _ = fwd(xh, np.asarray(Jr), np.asarray(Ks), np.asarray(Ps))
-            K0, T = np.asarray([r[0] for r in red]), np.asarray([r[1] for r in red])
-            dU = np.einsum("kum,km->ku", K0, Xh[:N]) + np.einsum("kuv,kv->ku", T, V)
-        else:
-            Xh, dU = forward(xh, Ks, Jr, red, m, self.nu)
+        Xh, dU, lam = self.recursions.forward(xh, Jt, Jr, red, Ks, Ps)
         if W.any() or self.terminal_rows:  # rows held: their multipliers, and the adjoints with them
             mu, lam, nu_rows = row_costates(self, rows, Jt, Ht, Ps, Xh, dU, st)
             nu_t = nu_rows if self.terminal_rows else nu_t
@@ -114,6 +79,51 @@ class NewtonStep:
         if not (np.all(np.isfinite(lam)) and np.all(np.isfinite(mu))):
             return "not finite"
         return Xh[:, :nx], dU, lam, mu, nu_t
+
+
+class Recursions:
+    """The backward recursion and the forward pass of one step's stages, compiled (on first need, by the
+    stages' free-input width) where they are small and of one width, else stage by stage in numpy."""
+
+    def __init__(self, N: int, m: int, nu: int, nx: int):
+        self.N, self.m, self.nu, self.nx = N, m, nu, nx
+        self._by_width: dict = {}  # width -> (CompiledBackward, CompiledForward), False where numpy is faster
+
+    def backward(self, Jt, Ht, Pt, Jr, Hr, red):
+        if any(r is not None for r in red):
+            nv = self._uniform(Jr, red)
+            if nv is None:
+                return backward_list(Jr, Hr, Pt)
+            return backward(np.asarray(Jr), np.asarray(Hr), Pt, self._compiled_for(nv)[0] or None)
+        return backward(Jt, Ht, Pt, self._compiled_for(self.nu)[0] or None)
+
+    def forward(self, xh, Jt, Jr, red, Ks, Ps):
+        """``(X̂, δU, λ or None)``."""
+        unreduced = all(r is None for r in red)
+        nv = self.nu if unreduced else self._uniform(Jr, red)
+        fwd = self._compiled_for(nv)[1] if nv is not None else False
+        if fwd and unreduced:
+            return fwd(xh, Jt, np.asarray(Ks), np.asarray(Ps))
+        if fwd:  # every stage reduced to the same width: compiled in (x̂, v), then δu = K⁰x̂ + Tv
+            Xh, V, _ = fwd(xh, np.asarray(Jr), np.asarray(Ks), np.asarray(Ps))
+            K0, T = np.asarray([r[0] for r in red]), np.asarray([r[1] for r in red])
+            return Xh, np.einsum("kum,km->ku", K0, Xh[:-1]) + np.einsum("kuv,kv->ku", T, V), None
+        return forward(xh, Ks, Jr, red, self.m, self.nu) + (None,)
+
+    def _uniform(self, Jr, red):
+        """The free-input width shared by every stage, each reduced; None where they differ."""
+        if any(r is None for r in red):
+            return None
+        widths = {J.shape[1] for J in Jr}
+        return widths.pop() - self.m if len(widths) == 1 else None
+
+    def _compiled_for(self, nv: int):
+        """``(CompiledBackward, CompiledForward)`` of stages with ``nv`` free inputs (False where numpy is faster)."""
+        if nv not in self._by_width:
+            ok = CompiledBackward.applies(self.m, nv)
+            self._by_width[nv] = (CompiledBackward(self.N, self.m, nv) if ok else False,
+                                  CompiledForward(self.N, self.m, nv, self.nx) if ok else False)
+        return self._by_width[nv]
 
 
 def homogeneous(step: "NewtonStep", X, st: Stages):
