@@ -202,7 +202,8 @@ def _bisect(distance, d0: float, N_max: int, tol: float, dist: dict, stat: dict,
     if not any(d <= tol for d in dist.values()):
         if first == 0 and not reach(N_max):
             return result(None)
-        step, N = 1, min(first + 1, N_max)
+        known = max([first] + [n + 1 for n, d in dist.items() if not d <= tol])  # unreachable below it
+        step, N = 1, min(known + 1, N_max) if known > first else min(first + 1, N_max)
         while first > 0 and not reach(N):
             if N == N_max:
                 return result(None)

@@ -12,7 +12,6 @@ bound.  :func:`invariant_planes` finds such hyperplanes and proves them;
 
 from __future__ import annotations
 
-import random
 from dataclasses import dataclass
 from fractions import Fraction
 import casadi as ca
@@ -21,13 +20,10 @@ import scipy.linalg as sla
 
 from .problem import EconomicOCP
 from .results import Result
-from .sx_eval import Unsupported, exact, interval
+from .plane_proofs import as_interval, check_identity, exact_level, rate_enclosure, segment_box
+from .sx_eval import Unsupported
 
 __all__ = ["InvariantPlane", "InvariantPlanes", "invariant_planes"]
-
-#: random points of the exact identity test (Schwartz–Zippel)
-IDENTITY_POINTS = 4
-
 
 @dataclass(frozen=True)
 class InvariantPlane(Result):
@@ -81,7 +77,7 @@ class InvariantPlane(Result):
         off = abs(sum(wi * Fraction(float(xi)) for wi, xi in zip(self.w_exact, x_bar)) - self.c_exact)
         q = min(abs(self.rate[0]), abs(self.rate[1]))
         w1 = sum(abs(wi) for wi in self.w_exact)
-        b = (_iv(t0) * iv.mpf(q) ** int(N) - _iv(off)) / _iv(w1)
+        b = (as_interval(t0) * iv.mpf(q) ** int(N) - as_interval(off)) / as_interval(w1)
         return max(float(b.a), 0.0)
 
     def first_horizon(self, x0, tol: float, N_max: int, x_bar) -> int:
@@ -105,12 +101,6 @@ class InvariantPlane(Result):
         while N <= N_max and excluded(N):
             N += 1
         return N
-
-
-def _iv(r: Fraction):
-    from mpmath import iv
-
-    return iv.mpf(r.numerator) / iv.mpf(r.denominator)
 
 
 @dataclass(frozen=True)
@@ -157,8 +147,12 @@ def invariant_planes(prob: EconomicOCP, steady_state) -> InvariantPlanes:
     A real eigenvalue :math:`\mu` of :math:`A` is uncontrollable when
     :math:`w^\top [A - \mu I,\ B] = 0` has a solution :math:`w` (the PBH
     test).  Each such :math:`w`, scaled to a rational vector (a conserved
-    quantity has small integer weights), with :math:`c = w^\top\bar x`
-    rational too, is a candidate, proved in two steps:
+    quantity has small integer weights), is a candidate.  Its level
+    :math:`c` near :math:`w^\top\bar x` is found exactly from two exact
+    evaluations of the residual on the plane (affine in :math:`c` for a
+    mass balance; the graph's constants count as the doubles they are, so
+    a feed of ``0.1`` gives the level ``0.1``, not ``1/10``).  The candidate
+    is then proved in two steps:
 
     1. *Invariance of* :math:`H`: :math:`w^\top f(x, u) = c` for every
        :math:`x \in H` and every :math:`u`.  For a rational ``f`` this is a
@@ -167,17 +161,23 @@ def invariant_planes(prob: EconomicOCP, steady_state) -> InvariantPlanes:
        of degree :math:`d` vanishes at a random point drawn from a set
        :math:`S` with probability at most :math:`d/|S|`, here
        :math:`|S| > 10^{12}`, at each of 4 points).  Any other operation
-       (``exp``, a call of an integrator) declines.
+       (``exp``, a call of an integrator) declines.  So does a model whose
+       doubles break the identity by rounding (``-(0.1 + 0.02)*I`` in one
+       row and ``+0.1*I`` … ``+0.02*I`` in others): the message says so.
     2. *A rate*: along the segment from :math:`x` to its projection on
        :math:`H`, :math:`t^+ = q\,t` with :math:`q` a mean of
        :math:`w^\top f_x w / w^\top w`, enclosed by interval arithmetic
        over the state box (with its projection on :math:`H`) and the
-       input box.  If the enclosure excludes 0, then
+       input box, the box split (up to 64 parts) where one enclosure holds
+       0.  The model's common subexpressions are merged before the
+       derivative, so that mass moved between states (:math:`\mp\beta SI`)
+       cancels instead of widening the enclosure.  If the enclosure excludes 0, then
        :math:`|t_N| \ge q_{lo}^N |t_0|` along every admissible trajectory,
        and :math:`|x_N - \bar x|_\infty \ge |t_N|/\|w\|_1`.
 
-    Unbounded boxes, irrational weights and enclosures holding 0 decline;
-    each decline is listed with its reason.
+    Unbounded boxes, weights that are not small rationals (a state converted
+    by 453.59237) and rates that change sign decline; each decline is listed
+    with its reason, and the phase-1 problems then decide every state.
 
     Examples
     --------
@@ -194,10 +194,13 @@ def invariant_planes(prob: EconomicOCP, steady_state) -> InvariantPlanes:
     B = np.asarray(ca.Function("B", [x, u], [ca.jacobian(prob.f(x, u), u)])(steady_state.x, steady_state.u))
     planes, declined = [], []
     for mu, w in _uncontrollable_left_vectors(A, B):
+        what = f"mode {mu:.6g}, w = {np.round(w, 6).tolist()}"
         try:
-            planes.append(_prove(prob, steady_state, mu, w))
+            we = tuple(_rational(v, "a weight", 1000) for v in w)
+            what = f"mode {mu:.6g}, {_label(prob, we, None)}"
+            planes.append(_prove(prob, steady_state, we, mu))
         except Unsupported as e:
-            declined.append(f"mode {mu:.6g}: {e}")
+            declined.append(f"{what}: {e}")
     return InvariantPlanes(tuple(planes), tuple(declined))
 
 
@@ -229,66 +232,14 @@ def _rational(v: float, what: str, max_den: int) -> Fraction:
     return r
 
 
-def _prove(prob: EconomicOCP, ss, mu: float, w: np.ndarray) -> InvariantPlane:
+def _prove(prob: EconomicOCP, ss, we: tuple, mu: float) -> InvariantPlane:
     """The candidate ``(μ, w)`` proved (or :class:`Unsupported` with the reason)."""
-    we = tuple(_rational(v, "a weight", 1000) for v in w)
-    c = _rational(sum(float(a) * b for a, b in zip(we, ss.x)), "the level wᵀx̄", 10 ** 6)
-    _check_identity(prob, we, c)
-    lo, hi = _box(prob, we, c)
-    rate = _rate(prob, we, lo, hi)
+    c = exact_level(prob, we, sum(float(a) * b for a, b in zip(we, ss.x)))
+    check_identity(prob, we, c)
+    lo, hi = segment_box(prob, we, c)
+    rate = rate_enclosure(prob, we, lo, hi)
     return InvariantPlane(np.array([float(a) for a in we]), float(c), rate, _label(prob, we, c), mu, we, c,
                           (lo, hi))
-
-
-def _check_identity(prob: EconomicOCP, we: tuple, c: Fraction) -> None:
-    """``wᵀ f(x, u) = c`` exactly at random rational points ``x ∈ H``, ``u`` (see :func:`invariant_planes`)."""
-    rng = random.Random(0)
-    j = max(range(len(we)), key=lambda i: abs(we[i]))
-
-    def draw():
-        return Fraction(rng.randint(-10 ** 7, 10 ** 7), rng.randint(1, 10 ** 6))
-
-    for _ in range(IDENTITY_POINTS):
-        x = [draw() for _ in we]
-        x[j] = (c - sum(a * b for i, (a, b) in enumerate(zip(we, x)) if i != j)) / we[j]
-        fx = exact(prob.f, [x, [draw() for _ in range(prob.nu)]])[0]
-        if sum(a * b for a, b in zip(we, fx)) != c:
-            raise Unsupported("f does not keep the hyperplane wᵀx = c (the mode is uncontrollable only to first order)")
-
-
-def _box(prob: EconomicOCP, we: tuple, c: Fraction) -> tuple:
-    """The state box joined with its projection on ``H`` (it holds every segment from a state to ``H``)."""
-    from mpmath import iv
-
-    lo, hi = np.asarray(prob.x_lb, float), np.asarray(prob.x_ub, float)
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(np.isfinite(prob.u_lb))
-            and np.all(np.isfinite(prob.u_ub))):
-        raise Unsupported("the state or input box is unbounded")
-    X = [iv.mpf([a, b]) for a, b in zip(lo, hi)]
-    ww = sum(a * a for a in we)
-    t = sum((_iv(a) * xi for a, xi in zip(we, X)), iv.mpf(0)) - _iv(c)
-    P = [xi - _iv(a / ww) * t for a, xi in zip(we, X)]
-    return (np.minimum(lo, [float(p.a) for p in P]), np.maximum(hi, [float(p.b) for p in P]))
-
-
-def _rate(prob: EconomicOCP, we: tuple, lo, hi) -> tuple:
-    """The enclosure of ``q = wᵀ f_x w / wᵀw`` over the box and the input box; it must exclude 0."""
-    from mpmath import iv
-
-    x, u = ca.SX.sym("x", prob.nx), ca.SX.sym("u", prob.nu)
-    J = ca.Function("J", [x, u], [ca.jacobian(prob.f(x, u), x)])
-    Jv = interval(J, [[iv.mpf([a, b]) for a, b in zip(lo, hi)],
-                      [iv.mpf([a, b]) for a, b in zip(prob.u_lb, prob.u_ub)]])[0]
-    n = prob.nx
-    full = [[iv.mpf(0)] * n for _ in range(n)]
-    for k, (r, col) in enumerate(zip(*J.sparsity_out(0).get_triplet())):
-        full[r][col] = Jv[k]
-    ww = sum(a * a for a in we)
-    q = sum((_iv(we[r]) * full[r][s] * _iv(we[s]) for r in range(n) for s in range(n)), iv.mpf(0)) / _iv(ww)
-    if 0 in q:
-        raise Unsupported(f"the rate wᵀf_x w/wᵀw encloses 0 on the box ([{float(q.a):.4g}, {float(q.b):.4g}]): "
-                          "the inputs may move a state onto the hyperplane")
-    return (float(q.a), float(q.b))
 
 
 def _label(prob: EconomicOCP, we: tuple, c: Fraction) -> str:
@@ -301,4 +252,6 @@ def _label(prob: EconomicOCP, we: tuple, c: Fraction) -> str:
         terms.append(("− " if a < 0 else "+ ") + mag + name)
     s = " ".join(terms)
     s = s[2:] if s.startswith("+ ") else "−" + s[2:]
-    return f"{s} = {c}"
+    if c is None:
+        return s
+    return f"{s} = {c if c.denominator <= 1000 else format(float(c), '.6g')}"

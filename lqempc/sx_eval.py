@@ -45,7 +45,8 @@ def _constant_power(c):
     return op
 
 
-def evaluate(F: ca.Function, inputs: Sequence[Sequence], const: Callable, ops: dict) -> list:
+def evaluate(F: ca.Function, inputs: Sequence[Sequence], const: Callable, ops: dict,
+             arithmetic: str = "this arithmetic") -> list:
     """Outputs of the SX function ``F`` with every operation done by ``ops`` on ``const``-converted constants.
 
     Parameters
@@ -58,6 +59,8 @@ def evaluate(F: ca.Function, inputs: Sequence[Sequence], const: Callable, ops: d
         Converts a double constant of the graph to the number type.
     ops : dict
         ``{OP_code: callable}``; an operation not in it raises :class:`Unsupported`.
+    arithmetic : str
+        Its name, for the message.
 
     Returns
     -------
@@ -79,8 +82,13 @@ def evaluate(F: ca.Function, inputs: Sequence[Sequence], const: Callable, ops: d
         elif op in ops:
             work[o[0]] = ops[op](*[work[j] for j in i])
         else:
-            raise Unsupported(f"operation {op} of {F.name()}")
+            raise Unsupported(f"{F.name()} uses {_OP_NAMES.get(op, f'operation {op}')}, which {arithmetic} "
+                              "cannot evaluate")
     return out
+
+
+#: CasADi's operation codes by name (``OP_EXP`` -> "exp"), for the messages
+_OP_NAMES = {getattr(ca, n): n[3:].lower() for n in dir(ca) if n.startswith("OP_")}
 
 
 def exact(F: ca.Function, inputs: Sequence[Sequence[Fraction]]) -> list:
@@ -88,7 +96,7 @@ def exact(F: ca.Function, inputs: Sequence[Sequence[Fraction]]) -> list:
     ops = dict(_FIELD)
     ops[ca.OP_CONSTPOW] = ops[ca.OP_POW] = lambda a, b: _power(a, b)
     try:
-        return evaluate(F, inputs, Fraction, ops)
+        return evaluate(F, inputs, Fraction, ops, "the exact (rational) test")
     except ZeroDivisionError as e:
         raise Unsupported("a division by zero at the point drawn") from e
 
@@ -121,7 +129,7 @@ def interval(F: ca.Function, inputs: Sequence[Sequence]) -> list:
     ops.update({ca.OP_DIV: div, ca.OP_INV: lambda a: div(iv.mpf(1), a), ca.OP_EXP: iv.exp, ca.OP_LOG: log,
                 ca.OP_SQRT: sqrt, ca.OP_CONSTPOW: lambda a, b: _power(a, _point(b)),
                 ca.OP_POW: lambda a, b: _power(a, _point(b))})
-    return evaluate(F, inputs, iv.mpf, ops)
+    return evaluate(F, inputs, iv.mpf, ops, "interval arithmetic")
 
 
 def _point(b):

@@ -77,7 +77,7 @@ def test_a_plane_kept_only_to_first_order_is_declined():
                           x_bounds=([-3, -3], [3, 3]), u_bounds=([-1], [1]))
     ss = lq.solve_steady_state(prob)
     cert = lq.invariant_planes(prob, ss)
-    assert cert.planes == () and len(cert.declined) == 1 and "does not keep" in cert.declined[0]
+    assert cert.planes == () and len(cert.declined) == 1 and "only to first order" in cert.declined[0]
 
 
 def test_a_term_below_rounding_is_caught_by_the_exact_identity_test():
@@ -92,7 +92,7 @@ def test_a_rate_through_zero_is_declined_and_the_line_is_then_reached():
     prob = _reactor(u_max=150.0)
     ss = lq.solve_steady_state(prob)
     cert = lq.invariant_planes(prob, ss)
-    assert cert.planes == () and "encloses 0" in cert.declined[0]
+    assert cert.planes == () and "changes sign" in cert.declined[0], cert.declined
     assert lq.min_time_horizon(prob, [0.3, 0.6], 10, steady_state=ss) is not None
 
 
@@ -143,3 +143,62 @@ def test_certify_is_part_of_the_solvers_cache_key(cstr, cstr_ss):
     assert a is not b and a.certificate.planes and not b.certificate.planes
     with pytest.raises(lq.ModelError):
         lq.MinTimeOptions(certify="yes")
+
+
+def _sir(apart: bool):
+    """SIR with births and deaths (μ) and vaccination u (Hethcote 2000), Euler h = 0.5: N = S + I + R obeys
+    N⁺ − 1 = (1 − hμ)(N − 1).  ``apart``: ``−γI − μI``; else the textbook ``−(γ + μ)I``, which in doubles
+    (0.1 + 0.02 ≠ 0.12) no longer cancels against ``+γI`` and ``−μI`` exactly."""
+    beta, gamma, mu, h = 0.3, 0.1, 0.02, 0.5
+
+    def f(x, u):
+        S, I, R = x[0], x[1], x[2]
+        dI = beta * S * I - gamma * I - mu * I if apart else beta * S * I - (gamma + mu) * I
+        d = [mu - beta * S * I - mu * S - u[0] * S, dI, gamma * I - mu * R + u[0] * S]
+        return [x[i] + h * d[i] for i in range(3)]
+
+    return lq.EconomicOCP(f, lambda x, u: 10 * x[1] + u[0] ** 2 + 0.5 * u[0], 3, 1, x_bounds=([0] * 3, [1.5] * 3),
+                          u_bounds=([0], [0.5]), x_names=("S", "I", "R"))
+
+
+def test_sir_population_plane_has_its_exact_rate_and_rounding_is_named():
+    """Mass moves between S, I and R (±βSI, ±γI, ±uS): summed first, the rate is the constant 1 − hμ = 0.99,
+    not an enclosure that counts each transfer twice.  Written the textbook way, the doubles break the identity
+    and the decline says so."""
+    prob = _sir(apart=True)
+    cert = lq.invariant_planes(prob, lq.solve_steady_state(prob))
+    pop = [p for p in cert.planes if p.label == "S + I + R = 1"]
+    assert len(pop) == 1
+    np.testing.assert_allclose(pop[0].rate, (0.99, 0.99), rtol=1e-14)
+    prob = _sir(apart=False)
+    cert = lq.invariant_planes(prob, lq.solve_steady_state(prob))
+    assert not any(p.label.startswith("S + I + R") for p in cert.planes)
+    assert any("rounding of its constants" in d for d in cert.declined)
+
+
+def test_the_level_is_the_feed_as_the_double_it_is():
+    """x_A + x_B relaxes to the feed 0.1 exactly in the model's doubles (0.1 is not 1/10 in binary)."""
+    def dynamics(x, u):
+        return [x[0] + 0.01 * u[0] * (0.1 - x[0]) - 0.12 * x[0], x[1] - 0.01 * u[0] * x[1] + 0.12 * x[0]]
+
+    prob = lq.EconomicOCP(dynamics, lambda x, u: -2 * u[0] * x[1] + 0.5 * u[0] + 0.1 * (u[0] - 12) ** 2, 2, 1,
+                          x_bounds=([0.0, 0.0], [1.0, 1.0]), u_bounds=([0.0], [20.0]), x_names=("x_A", "x_B"))
+    ss = lq.solve_steady_state(prob)
+    p, = lq.invariant_planes(prob, ss).planes
+    assert p.c == 0.1 and p.c_exact == Fraction(0.1) and p.label == "x_A + x_B = 0.1"
+    assert p.lower_bound([0.5, 0.2], 3, ss.x) == pytest.approx(0.8 ** 3 * 0.6 / 2, rel=1e-12)
+
+
+def test_a_second_order_reaction_keeps_its_weighted_balance():
+    """2A → B (rate k x_A²) with a pure-A feed: x_A/2 + x_B relaxes to 1/2 at the rate 1 − 0.01u for every k;
+    the reaction's ∓2kx_A², ±kx_A² cancel in the rate before it is enclosed."""
+    for k in (0.5, 20.0):
+        def dynamics(x, u, k=k):
+            r = k * x[0] ** 2
+            return [x[0] + 0.1 * (0.1 * u[0] * (1 - x[0]) - 2 * r), x[1] + 0.1 * (-0.1 * u[0] * x[1] + r)]
+
+        prob = lq.EconomicOCP(dynamics, lambda x, u: -2 * u[0] * x[1] + 0.5 * u[0] + 0.1 * (u[0] - 12) ** 2, 2, 1,
+                              x_bounds=([0.0, 0.0], [1.0, 0.5]), u_bounds=([0.0], [20.0]), x_names=("a", "b"))
+        p, = lq.invariant_planes(prob, lq.solve_steady_state(prob)).planes
+        assert p.label == "1/2·a + b = 1/2"
+        np.testing.assert_allclose(p.rate, (0.8, 1.0), rtol=1e-12)
