@@ -126,12 +126,12 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
     differs from the next one only by the step in :math:`\hat x` (the first
     Newton step is then the tangential predictor).  Median step,
     Newton–Riccati, shifted → previous solution (``python analysis/bench.py
-    --section warm``): scheme (ii) reactor (N = 13) 1.12 → 0.52 ms, reactor
-    chain nx = 8 (N = 10) 1.55 → 1.24 ms, van de Vusse (N = 10) 12.5 → 4.9 ms,
-    evaporator (N = 10) 11.7 → 2.9 ms; scheme (i) van de Vusse (N = 15) 45 →
-    9.5 ms, reactor (N = 7) 0.62 → 0.55 ms; scheme (iii) at N = 20 the shift
-    is the faster one (reactor 0.32 against 0.39 ms, van de Vusse 8.7 against
-    8.9 ms).
+    --section warm``, one run): scheme (ii) reactor (N = 13) 0.52 → 0.38 ms,
+    reactor chain nx = 8 (N = 10) 0.81 → 0.58 ms, van de Vusse (N = 10) 9.0 →
+    3.8 ms, evaporator (N = 10) 7.1 → 1.5 ms; scheme (i) van de Vusse
+    (N = 15) 40 → 7.6 ms, reactor (N = 7) 0.53 → 0.49 ms; scheme (iii) at
+    N = 20 the shift is as fast or faster (reactor 0.30 against 0.39 ms, van
+    de Vusse 6.1 against 6.0 ms).
 
     Examples
     --------
