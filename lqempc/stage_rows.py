@@ -123,6 +123,9 @@ def update_working_set(W: np.ndarray, mu: np.ndarray, g: np.ndarray, tol_mu: flo
     """One change per stage, in place: drop the most negative multiplier, else add the most violated
     row; returns whether anything changed (``g``: every row's value, ``-inf`` where it does not exist)."""
     # vectorised over the stages (a loop over them was a third of a warm reactor step)
+    if not W.any():  # nothing to drop; the usual interior case ends in one comparison
+        if not float(g.max(initial=-np.inf)) > tol_g:
+            return False
     stages = np.arange(W.shape[0])
     neg = np.where(W, mu, np.inf)
     jd = np.argmin(neg, axis=1)
