@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Optional
 
 import casadi as ca
@@ -117,16 +118,13 @@ class MinTimeSolver:
                       "bound_relax_factor": 0.0}
         self._opts.update(self.options.ipopt)
 
-    @property
+    @cached_property
     def certificate(self):
         """The model's invariant hyperplanes (:func:`lqempc.invariant_planes`), found once; none when
         ``options.certify`` is off."""
         from .invariant_planes import InvariantPlanes, invariant_planes
 
-        if "_certificate" not in self.__dict__:
-            self._certificate = (invariant_planes(self.prob, self.ss) if self.options.certify
-                                 else InvariantPlanes((), ()))
-        return self._certificate
+        return invariant_planes(self.prob, self.ss) if self.options.certify else InvariantPlanes((), ())
 
     def _solver(self, N: int):
         """The phase-1 NLP of horizon ``N``, built once per solver object (:mod:`lqempc.cache`)."""
@@ -203,7 +201,7 @@ def _bisect(distance, d0: float, N_max: int, tol: float, dist: dict, stat: dict,
         if first == 0 and not reach(N_max):
             return result(None)
         known = max([first] + [n + 1 for n, d in dist.items() if not d <= tol])  # unreachable below it
-        step, N = 1, min(known + 1, N_max) if known > first else min(first + 1, N_max)
+        step, N = 1, min(known + 1, N_max)
         while first > 0 and not reach(N):
             if N == N_max:
                 return result(None)

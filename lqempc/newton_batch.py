@@ -26,9 +26,7 @@ __all__ = ["reduced_batched"]
 
 def reduced_batched(step, st, W: np.ndarray, Jt: np.ndarray, Ht: np.ndarray, c: np.ndarray, rtol: float = 1e-10):
     """``(Jr, Hr, red, rows)`` as :func:`lqempc.newton_step.reduced` builds them, or ``None`` where a stage's
-    inputs cannot hold its rows (or ``x_N = x̄`` is held as rows)."""
-    if step.terminal_rows:
-        return None
+    inputs cannot hold its rows.  Not for ``x_N = x̄`` held as rows: those are carried back by construction."""
     N, ng = step.N, step.rows.ng
     pure = step.rows.pure_state
     pat = np.concatenate([W[:N] & ~pure, W[1:] & pure], axis=1)

@@ -94,10 +94,13 @@ def _selection(Fu: np.ndarray):
 
 def row_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> tuple:
     """``(μ, λ, ν)`` of the step: the forward sweep of the rows' multipliers, then the Euler–Lagrange adjoints
-    (``ν``: the multiplier of ``x_N = x̄`` when it is held as rows, else None)."""
+    (``ν``: the multiplier of ``x_N = x̄`` when it is held as rows, else None).  The stages' products are
+    stacked; only the sweep of the carried multipliers ``η`` and the adjoints' recursion run stage by stage."""
     nx, N, m = step.nx, step.N, step.m
-    if not step.terminal_rows and all(sr is None or sr.n_carried == 0 for sr in rows):
-        return _independent_costates(step, rows, Jt, Ht, Ps, Xh, dU, st)
+    Ps = np.asarray(Ps)
+    zh = np.concatenate([Xh[:N], dU], axis=1)
+    Hz = np.einsum("kab,kb->ka", Ht, zh)
+    r_u = (Hz + np.einsum("kba,kb->ka", Jt, np.einsum("kab,kb->ka", Ps[1:], Xh[1:])))[:, m:]
     mu = np.zeros((N + 1, step.rows.ng))
     nu_t = np.zeros(nx) if step.terminal_rows else None
     eta = np.zeros(0)  # the multipliers of stage k's remainder (η_0 = 0 at the fixed x_0)
@@ -106,50 +109,18 @@ def row_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> tuple:
         if sr is None:
             eta = np.zeros(0)
             continue
-        zh = np.concatenate([Xh[k], dU[k]])
-        r_u = (Ht[k] @ zh + Jt[k].T @ (Ps[k + 1] @ Xh[k + 1]))[m:]
-        nuF = (-sr.pinv.T @ r_u + (sr.U2 @ eta if eta.size else 0.0)) / sr.scale  # unscaled rows
+        nuF = (-sr.pinv.T @ r_u[k] + (sr.U2 @ eta if eta.size else 0.0)) / sr.scale  # unscaled rows
         n_own, n_nxt, n_term = sr.own.size, sr.nxt.size, sr.n_term
         mu[k, sr.own] = nuF[:n_own]
         mu[k + 1, sr.nxt] = nuF[n_own:n_own + n_nxt]
         if n_term:
             nu_t = nuF[n_own + n_nxt:n_own + n_nxt + n_term].copy()
         eta = nuF[n_own + n_nxt + n_term:] if sr.n_carried else np.zeros(0)
+    GTmu = np.einsum("kjz,kj->kz", st.row_jacobians(step.rows, N), mu)[:, :nx] if mu.any() \
+        else np.zeros((N + 1, nx))
     lam = np.zeros((N + 1, nx))
-    idx = np.nonzero(mu[N])[0]
-    lam[N] = Ps[N][:nx] @ Xh[N] + step.rows.jacobian(idx, st.hz_at(N, N))[:, :nx].T @ mu[N, idx]
-    if nu_t is not None:
-        lam[N] += nu_t
-    for k in range(N - 1, -1, -1):
-        zh = np.concatenate([Xh[k], dU[k]])
-        idx = np.nonzero(mu[k])[0]
-        lam[k] = Jt[k][:nx, :nx].T @ lam[k + 1] + (Ht[k] @ zh)[:nx] + \
-            step.rows.jacobian(idx, st.hz_at(k, N))[:, :nx].T @ mu[k, idx]
-    return mu, lam, nu_t
-
-
-def _independent_costates(step, rows: list, Jt, Ht, Ps, Xh, dU, st) -> tuple:
-    """:func:`row_costates` where no stage carries rows (every ``η_k = 0``): the input stationarity of each
-    stage alone fixes its rows' multipliers, and the stages' products are stacked."""
-    nx, N, m = step.nx, step.N, step.m
-    Ps = np.asarray(Ps)
-    zh = np.concatenate([Xh[:N], dU], axis=1)
-    Hz = np.einsum("kab,kb->ka", Ht, zh)
-    r_u = (Hz + np.einsum("kba,kb->ka", Jt, np.einsum("kab,kb->ka", Ps[1:], Xh[1:])))[:, m:]
-    mu = np.zeros((N + 1, step.rows.ng))
-    for k, sr in enumerate(rows):
-        if sr is not None:
-            nuF = -(sr.pinv.T @ r_u[k]) / sr.scale  # unscaled rows
-            mu[k, sr.own] = nuF[:sr.own.size]
-            mu[k + 1, sr.nxt] = nuF[sr.own.size:]
-    b = Hz[:, :nx]
-    if mu.any():
-        GTmu = np.einsum("kjz,kj->kz", st.row_jacobians(step.rows, N), mu)[:, :nx]
-        b = b + GTmu[:N]
-    else:
-        GTmu = np.zeros((N + 1, nx))
-    lam = np.zeros((N + 1, nx))
-    lam[N] = Ps[N][:nx] @ Xh[N] + GTmu[N]
+    lam[N] = Ps[N][:nx] @ Xh[N] + GTmu[N] + (nu_t if nu_t is not None else 0.0)
+    b = Hz[:, :nx] + GTmu[:N]
     for k in range(N - 1, -1, -1):
         lam[k] = Jt[k][:nx, :nx].T @ lam[k + 1] + b[k]
-    return mu, lam, None
+    return mu, lam, nu_t

@@ -39,12 +39,6 @@ _FIELD: dict = {
 }
 
 
-def _constant_power(c):
-    def op(a, b):
-        return _power(a, c(b))
-    return op
-
-
 def evaluate(F: ca.Function, inputs: Sequence[Sequence], const: Callable, ops: dict,
              arithmetic: str = "this arithmetic") -> list:
     """Outputs of the SX function ``F`` with every operation done by ``ops`` on ``const``-converted constants.

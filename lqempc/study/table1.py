@@ -99,8 +99,7 @@ def fit_quality(fit: dict, dev: dict) -> dict:
 
 
 def stage_min_time(ctx: StudyContext) -> None:
-    from ..horizon import min_time_maps
-    from ..invariant_planes import invariant_planes
+    from ..horizon import min_time_maps, min_time_solver
 
     st = ctx.settings
     G, desc = min_time_states(ctx)
@@ -111,7 +110,7 @@ def stage_min_time(ctx: StudyContext) -> None:
     dep = []
     tols = (st.tol,) + tuple(t for t in st.tol_sweep if t != st.tol)
     maps = min_time_maps(ctx.prob, G, st.N_max, tols, steady_state=ctx.ss, executor=ctx.executor, quiet=ctx.quiet)
-    cert = invariant_planes(ctx.prob, ctx.ss)
+    cert = min_time_solver(ctx.prob, steady_state=ctx.ss).certificate  # the one the searches used
     ctx.rep["invariant_planes"] = {"planes": [p.label for p in cert.planes], "declined": list(cert.declined)}
     for tol in tols:
         mt = maps[float(tol)]
