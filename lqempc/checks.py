@@ -413,7 +413,7 @@ def _second_order_one(ctx: CheckContext, s: Scheme) -> dict:
                if cmp.active_set_changed else "")
     text = {"exact": f"exact (largest scaled error {cmp.max_error:.2g}: the LQ-OCP is the model to solver accuracy)",
             "second order": slopes, "not second order": slopes,
-            "not computed": f"not computed: too few radii solved ({len(cmp.failures)} failed solves)"}[cmp.outcome]
+            "not computed": f"too few radii solved ({len(cmp.failures)} failed solves)"}[cmp.outcome]
     holds = {"exact": True, "second order": True, "not second order": False, "not computed": None}[cmp.outcome]
     out.update(holds=holds, text=text + changed)
     return out
