@@ -192,6 +192,8 @@ def invariant_planes(prob: EconomicOCP, steady_state) -> InvariantPlanes:
     x, u = ca.SX.sym("x", prob.nx), ca.SX.sym("u", prob.nu)
     A = np.asarray(ca.Function("A", [x, u], [ca.jacobian(prob.f(x, u), x)])(steady_state.x, steady_state.u))
     B = np.asarray(ca.Function("B", [x, u], [ca.jacobian(prob.f(x, u), u)])(steady_state.x, steady_state.u))
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):  # a proof that declines, never one that raises
+        return InvariantPlanes((), ("the Jacobians at the steady state are not finite",))
     planes, declined = [], []
     for mu, w in _uncontrollable_left_vectors(A, B):
         what = f"mode {mu:.6g}, w = {np.round(w, 6).tolist()}"
@@ -201,6 +203,8 @@ def invariant_planes(prob: EconomicOCP, steady_state) -> InvariantPlanes:
             planes.append(_prove(prob, steady_state, we, mu))
         except Unsupported as e:
             declined.append(f"{what}: {e}")
+        except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as e:  # the model failed where evaluated
+            declined.append(f"{what}: {type(e).__name__}: {str(e).splitlines()[0][:120] if str(e) else ''}")
     return InvariantPlanes(tuple(planes), tuple(declined))
 
 

@@ -202,3 +202,19 @@ def test_a_second_order_reaction_keeps_its_weighted_balance():
         p, = lq.invariant_planes(prob, lq.solve_steady_state(prob)).planes
         assert p.label == "1/2·a + b = 1/2"
         np.testing.assert_allclose(p.rate, (0.8, 1.0), rtol=1e-12)
+
+
+def test_a_model_that_fails_where_the_proof_evaluates_it_declines(cstr, cstr_ss, monkeypatch):
+    """A model evaluated outside its domain (CasADi raises) at one of the proof's points: a decline with the
+    error's name, and the phase-1 problems decide."""
+    import lqempc.plane_proofs as pp
+
+    def failing(F, inputs):
+        raise RuntimeError("Error in Function::call for 'f': evaluation failed")
+
+    monkeypatch.setattr(pp, "exact", failing)
+    cert = lq.invariant_planes(cstr, cstr_ss)   # must not raise
+    assert cert.planes == () and "RuntimeError" in cert.declined[0]
+    S = MinTimeSolver(cstr, steady_state=cstr_ss)
+    r = S.min_time([0.3, 0.7], 10, 1e-6)
+    assert r.N is not None and r.excluded_below == 0
