@@ -117,6 +117,7 @@ class MinTimeSolver:
         self._opts = {"print_level": 0, "sb": "yes", "tol": 1e-12, "max_iter": 1000,
                       "bound_relax_factor": 0.0}
         self._opts.update(self.options.ipopt)
+        self._simulators: dict = {}
 
     @cached_property
     def certificate(self):
@@ -133,6 +134,13 @@ class MinTimeSolver:
         return cached(self, make_key("MinTimeNLP", N=N), lambda: phase1_nlp(self.prob, self.ss.x, N, self._opts),
                       "MinTimeNLP")
 
+    def _simulator(self, N: int) -> ca.Function:
+        """``(x0, U) -> (x_1 .. x_N)``: ``f`` applied ``N`` times (a ``mapaccum``: the same arithmetic as
+        ``N`` calls of ``f``, in one)."""
+        if N not in self._simulators:  # beside the NLPs, not in their LRU store: N_max of them are cheap
+            self._simulators[N] = self.prob.f.mapaccum(f"simulate_{N}", N)
+        return self._simulators[N]
+
     def distance(self, x0: np.ndarray, N: int) -> tuple[float, str]:
         """``d(N)`` from ``x0`` and Ipopt's status (``inf`` when the solve fails)."""
         S, lbx, ubx, lbg, ubg = self._solver(N)
@@ -145,11 +153,9 @@ class MinTimeSolver:
         w = np.asarray(res["x"]).reshape(-1)
         if not st["success"] and st["return_status"] != "Solved_To_Acceptable_Level":
             return float("inf"), st["return_status"]
-        # the distance attained by re-simulating the returned inputs from x0 (not the slack)
+        # the distance attained by re-simulating the returned inputs from x0 (not the slack), in one call
         U = w[(N + 1) * prob.nx:(N + 1) * prob.nx + N * prob.nu].reshape(N, prob.nu)
-        x = np.asarray(x0, float)
-        for k in range(N):
-            x = np.asarray(prob.f(x, U[k]), float).reshape(-1)
+        x = np.asarray(self._simulator(N)(np.asarray(x0, float), U.T), float)[:, -1]
         d = max(float(np.max(np.abs(x - ss.x))), 0.0)
         return d, st["return_status"]
 

@@ -69,6 +69,7 @@ from typing import Optional
 import numpy as np
 
 from .newton_stages import StageModel, Stages
+from .newton_fused import FusedIteration, interior_start
 from .newton_step import NewtonStep
 from .riccati.homogeneous import NOT_PD
 from .problem import EconomicOCP, Scheme
@@ -173,6 +174,7 @@ class RiccatiNewton:
         self.qN = steady_state.lam.copy() if scheme is Scheme.LINEAR_PENALTY else np.zeros(prob.nx)
         self.row_scale = row_scales(prob, steady_state, self.stages)
         self._rows_step = None
+        self._fused = None if FusedIteration.applies(self) else False
         self.step = NewtonStep(prob.nx, prob.nu, N, scheme, steady_state.x, self.qN, self.rows)
 
     def terminal_u(self, uN: Optional[np.ndarray]) -> np.ndarray:
@@ -180,6 +182,14 @@ class RiccatiNewton:
 
     def _evaluate(self, X, U, lam, mu, uN) -> Stages:
         return self.stages.evaluate(X, U, lam, mu, self.terminal_u(uN))
+
+    @property
+    def fused(self) -> "FusedIteration | None":
+        """The interior iteration compiled into one function (:mod:`lqempc.newton_fused`; built on first
+        need), or None where the stages are too large for it or the scheme is (i)."""
+        if self._fused is None:
+            self._fused = FusedIteration(self)
+        return self._fused or None
 
     @property
     def rows_step(self) -> NewtonStep:
@@ -216,9 +226,16 @@ class RiccatiNewton:
         W = self.initial_working_set(mu) if active is None else np.array(active, bool).copy()
         mu = np.where(W, np.asarray(mu, float), 0.0) if mu is not None and np.shape(mu) == (N + 1, ng) \
             else np.zeros((N + 1, ng))
-        total, st0 = 0, None
+        total, st0, first = 0, None, 0
+        if not W.any() and self.max_iter > 0 and self.fused is not None:  # interior: iteration 1 in one call
+            r = interior_start(self, x0, X, U, lam, uN)
+            if isinstance(r, NewtonResult):
+                return r
+            if r is not None:
+                (X, U, lam), first = r, 1
         for _ in range(self.max_changes + 1):
-            r = self._newton(x0, X, U, lam, mu, nu, uN, W, st0)
+            r = self._newton(x0, X, U, lam, mu, nu, uN, W, st0, first)
+            first = 0
             if isinstance(r[0], str):
                 return NewtonResult(False, r[0], X, U, lam, float("nan"), total + r[1], nu)
             X, U, lam, mu, nu, st, its = r
@@ -236,10 +253,11 @@ class RiccatiNewton:
             return converged(self, x0, X, U, lam, mu, nu, uN, W, st, total, tol_mu)
         return NewtonResult(False, "working set did not settle", X, U, lam, float("nan"), total, nu)
 
-    def _newton(self, x0, X, U, lam, mu, nu, uN, W, st0: Optional[Stages] = None):
+    def _newton(self, x0, X, U, lam, mu, nu, uN, W, st0: Optional[Stages] = None, first: int = 0):
         """Newton steps on one working set: the converged iterate, or ``(reason, iterations)``;
-        ``st0``: the stage data at the start point, when already evaluated."""
-        for it in range(self.max_iter + 1):
+        ``st0``: the stage data at the start point, when already evaluated; ``first``: steps already
+        taken on this working set (the fused first iteration)."""
+        for it in range(first, self.max_iter + 1):
             try:  # a model outside its domain (an integrator, a log) fails here: decline, never raise
                 st = st0 if it == 0 and st0 is not None else self._evaluate(X, U, lam, mu, uN)
             except RuntimeError as exc:

@@ -50,11 +50,11 @@ class StageModel:
         outs = [fx, ca.densify(ca.jacobian(fx, z)), ca.densify(ca.gradient(ell, z)), ca.densify(H), ell, hx]
         if nh:
             outs.append(ca.densify(ca.jacobian(hx, z)))
-        self._stage = ca.Function("newton_stage", [x, u, lam, muh], outs).map(N)
+        self.function = ca.Function("newton_stage", [x, u, lam, muh], outs).map(N)  # also composed by newton_fused
         nz = nx + nu
         self._out = [np.zeros((N, nx)), np.zeros((N, nz, nx)), np.zeros((N, nz)), np.zeros((N, nz, nz)),
                      np.zeros(N), np.zeros((N, nh))] + ([np.zeros((N, nz, nh))] if nh else [])
-        self._buffer, self._trigger = self._stage.buffer()
+        self._buffer, self._trigger = self.function.buffer()
         for j, a in enumerate(self._out):
             self._buffer.set_res(j, memoryview(a))
         self.h = ca.Function("newton_h", [x, u], [hx, ca.densify(ca.jacobian(hx, z))])

@@ -1,0 +1,228 @@
+r"""One interior Newton–Riccati iteration compiled into one CasADi function.
+
+Where no row of ``g`` is in the working set (the interior case: the paper's
+reactor, the reactor chains) a warm-started closed-loop step is one Newton
+iteration.  Done call by call (:class:`lqempc.newton.RiccatiNewton`), its
+arithmetic takes a fifth of the time: the rest is the overhead of some forty
+numpy and CasADi calls around two stage evaluations, the recursion and the
+checks.  :class:`FusedIteration` composes them in one CasADi ``MX`` function:
+
+1. the stage data at the iterate (``f``, ``[A B]``, ``∇ℓ``, the Lagrangian
+   Hessian), mapped over the stages in reverse order;
+2. the KKT residuals there, the rows' largest value and the cost;
+3. the backward recursion in homogeneous form (``mapaccum``), with its pivots
+   :math:`Q^{uu}_k` returned for the positive-definiteness test;
+4. the forward pass, the new iterate and its adjoints;
+5. the residuals, the rows' largest value and the cost at the new iterate.
+
+:func:`interior_start` uses it as the first iteration of
+:meth:`RiccatiNewton.solve`: a point is accepted only on the same tests as
+there (residuals within ``tol``, every pivot positive definite, no row
+violated); anything else is handed to the iteration-by-iteration path, which
+decides as before.
+
+Measured (``python analysis/bench.py --section peers``, scheme (iii), N = 20,
+median step of a warm-started closed loop) on the reactor and the chain at
+``nx = 8``; the figures are in the README's peers table.  The function is
+used where the stage is small (``nx + 1 + nu <= FUSED_MAX``, ``nu <= 3``:
+``ca.solve`` on an SX pivot is explicit); from there on the scalar virtual
+machine's ``O((nx + nu)^3)`` operations per stage cost more than numpy's
+BLAS products, and the chain at ``nx = 32`` keeps the stage-by-stage path.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import casadi as ca
+import numpy as np
+
+from .problem import Scheme
+
+__all__ = ["FusedIteration", "interior_start", "FUSED_MAX"]
+
+#: largest ``nx + 1 + nu`` whose iteration is fused (see the module docstring)
+FUSED_MAX = 12
+
+
+def _backward_stage(nx: int, nu: int) -> ca.Function:
+    """``(P̂_{k+1}, [A B], ∇ℓ, H, c) -> (P̂_k, K̂_k, Q^uu_k)`` in ``x̂ = (δx, 1)``, structural zeros kept."""
+    m, nz = nx + 1, nx + nu
+    P = ca.SX.sym("P", m, m)
+    J, G, H, c = ca.SX.sym("J", nx, nz), ca.SX.sym("G", nz), ca.SX.sym("H", nz, nz), ca.SX.sym("c", nx)
+    one = ca.SX(1, m + nu)
+    one[0, nx] = 1.0
+    Jh = ca.vertcat(ca.horzcat(J[:, :nx], c, J[:, nx:]), one)
+    zero = ca.SX(1, 1)
+    Hh = ca.vertcat(ca.horzcat(H[:nx, :nx], G[:nx], H[:nx, nx:]),
+                    ca.horzcat(G[:nx].T, zero, G[nx:].T),
+                    ca.horzcat(H[nx:, :nx], G[nx:], H[nx:, nx:]))
+    M = Hh + ca.mtimes([Jh.T, P, Jh])
+    Quu, Qux = M[m:, m:], M[m:, :m]
+    K = -Qux / Quu if nu == 1 else -ca.solve(Quu, Qux)
+    return ca.Function("fused_backward", [P, J, G, H, c], [M[:m, :m] + ca.mtimes(Qux.T, K), K, Quu])
+
+
+def _forward_stage(nx: int, nu: int) -> ca.Function:
+    """``(x̂_k, [A B], c, K̂_k, P̂_k) -> (x̂_{k+1}, δu_k, λ_k)``."""
+    m = nx + 1
+    xh, J, c = ca.SX.sym("xh", m), ca.SX.sym("J", nx, nx + nu), ca.SX.sym("c", nx)
+    K, P = ca.SX.sym("K", nu, m), ca.SX.sym("P", m, m)
+    v = ca.mtimes(K, xh)
+    nxt = ca.vertcat(ca.mtimes(J[:, :nx], xh[:nx]) + c * xh[nx] + ca.mtimes(J[:, nx:], v), xh[nx])
+    return ca.Function("fused_forward", [xh, J, c, K, P], [nxt, v, ca.mtimes(P[:nx, :], xh)])
+
+
+def _dual_stage(nx: int, nu: int) -> ca.Function:
+    """``([A B], ∇ℓ, λ_{k+1}, λ_k) -> ∇_z L_k = ∇ℓ + [A B]ᵀλ_{k+1} - (λ_k, 0)``."""
+    J, G, lk1, lk = ca.SX.sym("J", nx, nx + nu), ca.SX.sym("G", nx + nu), ca.SX.sym("lk1", nx), ca.SX.sym("lk", nx)
+    return ca.Function("fused_dual", [J, G, lk1, lk], [G + ca.mtimes(J.T, lk1) - ca.vertcat(lk, ca.SX(nu, 1))])
+
+
+def _check_stage(prob) -> ca.Function:
+    """``(x_k, u_k, x_{k+1}, λ_k, λ_{k+1}) -> (gap, ∇_z L_k, ℓ, h)``: what the tests need at a new iterate."""
+    nx, nu = prob.nx, prob.nu
+    x, u, xn = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("xn", nx)
+    lk, lk1 = ca.SX.sym("lk", nx), ca.SX.sym("lk1", nx)
+    z = ca.vertcat(x, u)
+    fx, ell = prob.f(x, u), prob.ell(x, u)
+    du = ca.gradient(ell + ca.dot(lk1, fx), z) - ca.vertcat(lk, ca.SX(nu, 1))
+    return ca.Function("fused_check", [x, u, xn, lk, lk1], [fx - xn, du, ell, prob.h(x, u)])
+
+
+def _rows_max(X, U, h, bounds) -> ca.MX:
+    """The largest value of the rows the working set could take (state rows from k = 1, input rows, ``h``)."""
+    xlb, xub, ulb, uub = (ca.DM(np.asarray(b, float).reshape(-1, 1)) for b in bounds)
+    N = U.shape[1]
+    Xk = X[:, 1:]
+    parts = [Xk - ca.repmat(xub, 1, N), ca.repmat(xlb, 1, N) - Xk, U - ca.repmat(uub, 1, N),
+             ca.repmat(ulb, 1, N) - U, h]
+    return ca.mmax(ca.vertcat(*[ca.vec(p) for p in parts if p.numel()]))
+
+
+def _blocks(n: int, width: int) -> list:
+    """Column indices reversing ``n`` blocks of ``width`` columns."""
+    return [k * width + j for k in range(n - 1, -1, -1) for j in range(width)]
+
+
+class FusedIteration:
+    """The interior Newton iteration of one :class:`~lqempc.newton.RiccatiNewton` as one CasADi function.
+
+    Called with ``(x̂, X, U, λ)`` it returns the new iterate ``(X⁺, U⁺, λ⁺)``,
+    the pivots ``Q^uu_k`` and, at both points, the primal and dual residuals,
+    a finiteness sum, the cost and the rows' largest value.
+    """
+
+    @staticmethod
+    def applies(nw) -> bool:
+        p = nw.prob
+        return nw.scheme is not Scheme.TERMINAL_EQUALITY and p.nu <= 3 and p.nx + 1 + p.nu <= FUSED_MAX
+
+    def __init__(self, nw):
+        prob, N = nw.prob, nw.N
+        nx, nu, nh = prob.nx, prob.nu, prob.nh
+        nz, m = nx + nu, nx + 1
+        self.N, self.nx, self.nu = N, nx, nu
+        x0, X, U, L = ca.MX.sym("x0", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N), ca.MX.sym("L", nx, N + 1)
+        rev = list(range(N - 1, -1, -1))
+        F, J, G, H, ell, h = nw.stages.function(X[:, rev], U[:, rev], L[:, [k + 1 for k in rev]], ca.DM(nh, N))[:6]
+        c = F - X[:, [k + 1 for k in rev]]  # gaps, stages N-1 .. 0
+        chk = _check_stage(prob).map(N)
+        qN = ca.DM(nw.qN.reshape(-1, 1))
+        du0 = _dual_stage(nx, nu).map(N)(J, G, L[:, [k + 1 for k in rev]], L[:, rev])
+        pr0 = ca.fmax(ca.mmax(ca.fabs(x0 - X[:, 0])), ca.mmax(ca.fabs(c)))
+        d0 = ca.fmax(ca.mmax(ca.fabs(du0)), ca.mmax(ca.fabs(qN - L[:, N])))
+        fin0 = ca.sum2(ca.sum1(F)) + ca.sum2(ca.sum1(J)) + ca.sum2(ca.sum1(G)) + ca.sum2(ca.sum1(H)) \
+            + ca.sum2(ca.sum1(L))
+        g0 = _rows_max(X, U, h, nw.stages.bounds)
+        PN = ca.DM(m, m)
+        PN[:nx, nx] = nw.qN
+        PN[nx, :nx] = nw.qN.reshape(1, -1)
+        Ps, Ks, Quu = _backward_stage(nx, nu).mapaccum("fused_backward_N", N)(PN, J, G, H, c)
+        # forward order again: stages 0 .. N-1
+        Jf, cf = J[:, _blocks(N, nz)], c[:, rev]
+        Kf, Pf = Ks[:, _blocks(N, m)], Ps[:, _blocks(N, m)]
+        xh0 = ca.vertcat(x0 - X[:, 0], 1.0)
+        Xn, V, Lam = _forward_stage(nx, nu).mapaccum("fused_forward_N", N)(xh0, Jf, cf, Kf, Pf)
+        X1 = X + ca.horzcat(xh0[:nx], Xn[:nx, :])
+        U1 = U + V
+        L1 = ca.horzcat(Lam, qN)
+        c1, du1, ell1, h1 = chk(X1[:, :N], U1, X1[:, 1:], L1[:, :N], L1[:, 1:])
+        pr1 = ca.fmax(ca.mmax(ca.fabs(x0 - X1[:, 0])), ca.mmax(ca.fabs(c1)))
+        d1 = ca.mmax(ca.fabs(du1))  # λ_N = q_N exactly
+        fin1 = ca.sum2(ca.sum1(c1)) + ca.sum2(ca.sum1(du1)) + ca.sum2(ca.sum1(L1)) + ca.sum2(ell1)
+        s0 = ca.vertcat(pr0, d0, fin0, ca.sum2(ell), g0)
+        s1 = ca.vertcat(pr1, d1, fin1, ca.sum2(ell1), _rows_max(X1, U1, h1, nw.stages.bounds))
+        self._F = ca.Function("fused_newton", [x0, X, U, L], [X1, U1, L1, Quu, s0, s1])
+        self._outs = (np.zeros((N + 1, nx)), np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N, nu, nu)),
+                      np.zeros(5), np.zeros(5))
+        self._buf, self._trigger = self._F.buffer()
+        for j, a in enumerate(self._outs):
+            self._buf.set_res(j, memoryview(a))
+
+    def __call__(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, lam: np.ndarray) -> tuple:
+        """``(X⁺, U⁺, λ⁺, Q^uu, s₀, s₁)``, ``s = (primal, dual, finiteness sum, cost, rows' max)``
+        (raises where the model does)."""
+        ins = [np.ascontiguousarray(a, float) for a in (x0, X, U, lam)]
+        for i, a in enumerate(ins):
+            self._buf.set_arg(i, memoryview(a))
+        self._trigger()
+        return self._outs
+
+
+def _pivots_pd(Quu: np.ndarray) -> bool:
+    if Quu.shape[1] == 1:
+        return bool(np.all(Quu > 0.0))
+    try:
+        np.linalg.cholesky(Quu)  # stacked: one test per stage
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def interior_start(nw, x0, X, U, lam, uN):
+    """The first iteration of :meth:`RiccatiNewton.solve` with an empty working set, fused.
+
+    Returns the converged :class:`~lqempc.newton.NewtonResult` (at the start
+    point or after one step), ``(X⁺, U⁺, λ⁺)`` when the step was taken but the
+    new point does not pass yet, or None where the iteration-by-iteration path
+    must decide from the start (a failed evaluation, a non-finite value, an
+    indefinite pivot, a violated row at a converged start).
+    """
+    from .newton import NewtonResult
+
+    try:
+        X1, U1, L1, Quu, s0, s1 = nw.fused(x0, X, U, lam)
+    except RuntimeError:
+        return None
+    tol = nw.tol
+    tol_g = tol * max(1.0, float(np.max(np.abs(np.concatenate([nw.ss.x, nw.ss.u])))))
+    if not np.isfinite(s0[2]):
+        return None
+    if s0[0] <= tol and s0[1] <= tol:
+        return _accept(nw, X, U, lam, s0, uN, 0, tol_g)
+    if not _pivots_pd(Quu) or not np.isfinite(s1[2]):
+        return None
+    if s1[0] <= tol and s1[1] <= tol:
+        r = _accept(nw, X1, U1, L1, s1, uN, 1, tol_g)
+        if r is not None:
+            return r
+    return X1.copy(), U1.copy(), L1.copy()
+
+
+def _accept(nw, X, U, lam, s, uN, its: int, tol_g: float) -> "Optional[object]":
+    """The converged result at a point whose residuals pass, or None where a row is violated (the working
+    set must change) or the auxiliary ``u_N`` fails (decided by :func:`lqempc.newton.converged`)."""
+    from .newton import NewtonResult
+
+    if s[4] > tol_g or np.isnan(s[4]):
+        return None
+    uT = None
+    if nw.prob.nh:
+        uT = nw.stages.terminal_input(X[nw.N], nw.terminal_u(uN), nw.tol)
+        if uT is None:
+            return None
+    N, ng = nw.N, nw.rows.ng
+    X, U, lam = np.array(X), np.array(U), np.array(lam)
+    return NewtonResult(True, "converged", X, U, lam, float(s[3]) + float(nw.qN @ X[-1]), its, None, uT,
+                        np.zeros((N + 1, ng)), np.zeros((N + 1, ng), bool))
