@@ -1,6 +1,7 @@
 """Benchmarks of lqempc (a script, not a test).
 
     python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|reproduce|scale|peers|warm|all] [--repeats K]
+                              [--rows TEXT]   (peers: only the rows whose label contains TEXT)
 
 Every ratio is measured side by side in one run; medians over ``--repeats``.
 """
@@ -450,12 +451,14 @@ def _peer_rows():
             ("jacketed CSTR (T <= 420, h active)", lq.models.jacketed_cstr, None)]
 
 
-def bench_peers(repeats: int, N: int = 20, steps: int = 30) -> None:
+def bench_peers(repeats: int, N: int = 20, steps: int = 30, rows: str = "") -> None:
     """Closed-loop steps of scheme (iii) side by side: lqempc, plain Ipopt and FATROP on the same NLP."""
     print(f"\nPeers: scheme (iii), N = {N}, warm-started closed loops of {steps} steps, median step time")
     print(f"{'model':>36} {'lqempc [ms]':>12} {'Ipopt [ms]':>11} {'FATROP [ms]':>12} {'vs Ipopt':>9} "
           f"{'vs FATROP':>10} {'max|Δu|/range':>14} {'Δcost rel':>10} {'Δclosed loop':>14} {'lqempc paths':>24}")
     for label, make, _ in _peer_rows():
+        if rows not in label:
+            continue
         prob = make()
         ss = lq.solve_steady_state(prob, n_starts=2)
         sc = lq.linearize(prob, ss).scaling
@@ -527,6 +530,7 @@ def main() -> None:
     ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "models", "reproduce", "scale",
                                                       "peers", "warm", "all"])
     ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--rows", default="", help="peers: only the rows whose label contains this text")
     args = ap.parse_args()
     if args.section in ("ocp", "all"):
         bench_ocp(args.repeats)
@@ -543,7 +547,7 @@ def main() -> None:
     if args.section in ("warm", "all"):
         bench_warm(args.repeats)
     if args.section in ("peers", "all"):
-        bench_peers(args.repeats)
+        bench_peers(args.repeats, rows=args.rows)
     if args.section in ("scale", "all"):
         bench_scale(args.repeats)
 

@@ -39,6 +39,9 @@ class ClosedLoop(Result):
         Index of the OCP that failed.
     stopped_early : bool
         The run stopped at a fixed point (``|x̂_{i+1} - x̂_i| <= fixed_point_tol``).
+    jumps : tuple of int
+        With ``accelerate=True``: the indices ``j`` where ``x[j]`` is an
+        extrapolated state (:mod:`lqempc.fixed_point`), not ``f(x[j-1], u[j-1])``.
     solve_times : ndarray
         Wall time of each OCP solve.
     scheme : Scheme
@@ -63,6 +66,7 @@ class ClosedLoop(Result):
     solve_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     scheme: Scheme = Scheme.FREE
     N: int = 0
+    jumps: tuple = ()
 
     @property
     def steps(self) -> int:
@@ -74,7 +78,7 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
                          steady_state: Optional[SteadyState] = None, solver: Optional[OCPSolver] = None,
                          options: Optional[OCPOptions] = None, method: Optional[str] = None,
                          fixed_point_tol: Optional[float] = 1e-10, warm_start: bool = True, orbit=None,
-                         phase: int = 0) -> ClosedLoop:
+                         phase: int = 0, accelerate: bool = False) -> ClosedLoop:
     r"""Simulate the EMPC closed loop for up to ``steps`` steps.
 
     Parameters
@@ -107,6 +111,14 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
         ``deviation`` is then the distance to the orbit's point of the final phase).
     phase : int
         The orbit's phase at ``x0`` (with ``orbit`` only).
+    accelerate : bool
+        Reach the loop's fixed point by Steffensen's acceleration
+        (:mod:`lqempc.fixed_point`; needs ``fixed_point_tol``): where the
+        loop converges along one real mode, its limit is extrapolated and the
+        loop goes on from there, stopping only where a closed-loop step moves
+        the state by at most ``fixed_point_tol``.  The final state is then a
+        verified fixed point; the trajectory is not the plain loop's after the
+        first jump (``ClosedLoop.jumps``).
 
     Returns
     -------
@@ -165,9 +177,16 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
     elif solver.N != N or solver.scheme is not s:
         raise ModelError(f"solver is for N={solver.N}, scheme {solver.scheme.value}; "
                          f"asked for N={N}, scheme {s.value}")
-    xs, us, statuses, solvers, times = [x.copy()], [], [], [], []
+    xs, us, statuses, solvers, times, jumps = [x.copy()], [], [], [], [], []
     guess = None
     failed, early = None, False
+    plant = _plant(prob)
+    acc = None
+    if accelerate and fixed_point_tol is not None:
+        from .fixed_point import Steffensen
+
+        acc = Steffensen(prob.x_lb, prob.x_ub, fixed_point_tol)
+        acc.restart(x)
     for i in range(int(steps)):
         sol = solver.solve(x, warm_start=guess)
         statuses.append(sol.status)
@@ -177,9 +196,8 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
             failed = i
             break
         u = sol.u[0]
-        x_next = np.asarray(prob.f(x, u), float).reshape(-1)
         # keep the state inside its box against round-off (bounds hold at k = 1 in the OCP)
-        x_next = np.clip(x_next, prob.x_lb, prob.x_ub)
+        x_next = np.clip(plant(x, u), prob.x_lb, prob.x_ub)
         us.append(u.copy())
         xs.append(x_next)
         guess = _next_guess(sol, warm_start, s)
@@ -187,12 +205,34 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
             early = True
             x = x_next
             break
+        jump = acc.propose(x_next) if acc is not None else None
+        if jump is not None:  # the next OCP from the extrapolated limit; the stop above verifies it
+            x_next = xs[-1] = jump
+            jumps.append(len(xs) - 1)
         x = x_next
     X = np.array(xs)
     U = np.array(us).reshape(-1, prob.nu)
     return ClosedLoop(x=X, u=U, success=failed is None, deviation=float(np.linalg.norm(X[-1] - ss.x)),
                       statuses=tuple(statuses), solvers=tuple(solvers), failed_step=failed,
-                      stopped_early=early, solve_times=np.array(times), scheme=s, N=N)
+                      stopped_early=early, solve_times=np.array(times), scheme=s, N=N, jumps=tuple(jumps))
+
+
+def _plant(prob: EconomicOCP):
+    """``(x, u) -> f(x, u)`` through CasADi's buffer interface: the same evaluation as ``prob.f(x, u)``
+    without its conversions to and from ``DM`` (a third of a warm reactor step).  One per loop: a buffer
+    is not shared between threads."""
+    buf, trigger = prob.f.buffer()
+    out = np.zeros(prob.nx)
+    buf.set_res(0, memoryview(out))
+
+    def step(x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        xa, ua = np.ascontiguousarray(x, float), np.ascontiguousarray(u, float)
+        buf.set_arg(0, memoryview(xa))
+        buf.set_arg(1, memoryview(ua))
+        trigger()
+        return out.copy()
+
+    return step
 
 
 def _next_guess(sol, warm_start, scheme: Scheme):

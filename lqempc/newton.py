@@ -232,7 +232,7 @@ class RiccatiNewton:
             if isinstance(r, NewtonResult):
                 return r
             if r is not None:
-                (X, U, lam), first = r, 1
+                X, U, lam, first = r
         for _ in range(self.max_changes + 1):
             r = self._newton(x0, X, U, lam, mu, nu, uN, W, st0, first)
             first = 0

@@ -181,33 +181,37 @@ def _pivots_pd(Quu: np.ndarray) -> bool:
 
 
 def interior_start(nw, x0, X, U, lam, uN):
-    """The first iteration of :meth:`RiccatiNewton.solve` with an empty working set, fused.
+    """The first iterations of :meth:`RiccatiNewton.solve` with an empty working set, each one fused call.
 
-    Returns the converged :class:`~lqempc.newton.NewtonResult` (at the start
-    point or after one step), ``(X⁺, U⁺, λ⁺)`` when the step was taken but the
-    new point does not pass yet, or None where the iteration-by-iteration path
-    must decide from the start (a failed evaluation, a non-finite value, an
-    indefinite pivot, a violated row at a converged start).
+    Returns the converged :class:`~lqempc.newton.NewtonResult`,
+    ``(X, U, λ, iterations)`` of the point from which the
+    iteration-by-iteration path must go on (a violated row: the working set
+    changes; an indefinite pivot or a non-finite value there: it declines as
+    it would have; the iteration budget spent), or None where it must decide
+    from the start (a failed evaluation, a non-finite value or a violated row
+    at the start point).
     """
-    from .newton import NewtonResult
-
-    try:
-        X1, U1, L1, Quu, s0, s1 = nw.fused(x0, X, U, lam)
-    except RuntimeError:
-        return None
     tol = nw.tol
     tol_g = tol * max(1.0, float(np.max(np.abs(np.concatenate([nw.ss.x, nw.ss.u])))))
-    if not np.isfinite(s0[2]):
-        return None
-    if s0[0] <= tol and s0[1] <= tol:
-        return _accept(nw, X, U, lam, s0, uN, 0, tol_g)
-    if not _pivots_pd(Quu) or not np.isfinite(s1[2]):
-        return None
-    if s1[0] <= tol and s1[1] <= tol:
-        r = _accept(nw, X1, U1, L1, s1, uN, 1, tol_g)
-        if r is not None:
-            return r
-    return X1.copy(), U1.copy(), L1.copy()
+    for it in range(nw.max_iter):
+        try:
+            X1, U1, L1, Quu, s0, s1 = nw.fused(x0, X, U, lam)
+        except RuntimeError:
+            return None if it == 0 else (X, U, lam, it)
+        if it == 0:  # the start point's own tests (later points passed them as s1 already)
+            if not np.isfinite(s0[2]):
+                return None
+            if s0[0] <= tol and s0[1] <= tol:
+                return _accept(nw, X, U, lam, s0, uN, 0, tol_g)
+        if not _pivots_pd(Quu):
+            return None if it == 0 else (X, U, lam, it)
+        X, U, lam = X1.copy(), U1.copy(), L1.copy()
+        if not np.isfinite(s1[2]):
+            return X, U, lam, it + 1
+        if s1[0] <= tol and s1[1] <= tol:
+            r = _accept(nw, X, U, lam, s1, uN, it + 1, tol_g)
+            return r if r is not None else (X, U, lam, it + 1)
+    return X, U, lam, nw.max_iter
 
 
 def _accept(nw, X, U, lam, s, uN, its: int, tol_g: float) -> "Optional[object]":

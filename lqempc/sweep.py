@@ -125,13 +125,14 @@ def _run_sample(payload: dict) -> dict:
                              lambda: OCPSolver(prob, N, scheme, steady_state=ss, options=opts), "OCPSolver")
     t0 = time.perf_counter()
     cl = simulate_closed_loop(prob, payload["x0"], N, scheme, payload["steps"], steady_state=ss,
-                              solver=solver, fixed_point_tol=payload["fixed_point_tol"])
+                              solver=solver, fixed_point_tol=payload["fixed_point_tol"],
+                              accelerate=payload.get("accelerate", False))
     return {"N": N, "idx": payload["idx"], "x0": list(map(float, payload["x0"])),
             "success": bool(cl.success), "deviation": float(cl.deviation), "steps": int(cl.steps),
             "stopped_early": bool(cl.stopped_early), "failed_step": cl.failed_step,
             "status": str(cl.statuses[-1]) if cl.statuses else "", "x_final": cl.x[-1].tolist(),
             "fallbacks": int(sum(s == "ipopt" for s in cl.solvers)) if opts.method == "sqp" else 0,
-            "solves": len(cl.statuses), "time": time.perf_counter() - t0, "pid": os.getpid()}
+            "solves": len(cl.statuses), "jumps": len(cl.jumps), "time": time.perf_counter() - t0, "pid": os.getpid()}
 
 
 # -- store ----------------------------------------------------------------------------
@@ -293,7 +294,7 @@ def _digest(key) -> str:
 
 
 def _fingerprint(model_key: str, scheme: Scheme, N_values, X0, steps, fixed_point_tol, opts: OCPOptions,
-                 ss) -> dict:
+                 ss, accelerate: bool = False) -> dict:
     """Everything that changes a sample's result: a store with another fingerprint is refused."""
     from .cache import steady_state_key
 
@@ -302,7 +303,7 @@ def _fingerprint(model_key: str, scheme: Scheme, N_values, X0, steps, fixed_poin
             "initial_states": hashlib.sha256(np.ascontiguousarray(X0, float).tobytes()).hexdigest(),
             "n_states": int(len(X0)), "fixed_point_tol": fixed_point_tol, "method": opts.method,
             "options": _digest(opts.key()), "steady_state": _digest(steady_state_key(ss)),
-            "x_bar": [round(float(v), 10) for v in ss.x]}
+            "x_bar": [round(float(v), 10) for v in ss.x], "accelerate": bool(accelerate)}
 
 
 @keyword_only("steady_state", "executor", "store")
@@ -310,7 +311,8 @@ def stabilizing_horizon(prob: EconomicOCP, scheme, initial_states, N_values: Ite
                         steady_state: Optional[SteadyState] = None, executor: Optional[Executor] = None,
                         store: Optional[str] = None, steps: int = 300, fixed_point_tol: float = 1e-10,
                         options: Optional[OCPOptions] = None, method: Optional[str] = None,
-                        quiet: bool = False, workers: Optional[int] = None, serial: bool = False) -> HorizonStudy:
+                        quiet: bool = False, workers: Optional[int] = None, serial: bool = False,
+                        accelerate: bool = False) -> HorizonStudy:
     r"""Closed loops of one scheme for every (N, initial state): the paper's problems (13)–(15), sampled.
 
     Parameters
@@ -339,6 +341,11 @@ def stabilizing_horizon(prob: EconomicOCP, scheme, initial_states, N_values: Ite
         No progress bar (it shows only when stderr is a terminal anyway).
     serial : bool
         Run in this process, no executor.
+    accelerate : bool
+        Reach each loop's fixed point by Steffensen's acceleration
+        (:func:`lqempc.simulate_closed_loop`, :mod:`lqempc.fixed_point`): the
+        same eventual state, verified by a closed-loop step, in a fraction of
+        the steps where the loop converges slowly along real modes.
 
     Returns
     -------
@@ -388,14 +395,14 @@ def stabilizing_horizon(prob: EconomicOCP, scheme, initial_states, N_values: Ite
 
         opts = opts.replace(storage=storage_for(linearize(prob, ss), psd=True))  # one SDP, shipped to the workers
     prob_bytes, model_key = model_payload(prob)
-    fp = _fingerprint(model_key, s, Ns, X0, steps, fixed_point_tol, opts, ss)
+    fp = _fingerprint(model_key, s, Ns, X0, steps, fixed_point_tol, opts, ss, accelerate)
     db = StudyStore(store, fp) if store is not None else None
     results = db.done() if db is not None else {}
     resumed = len(results)
     todo = [(N, i) for N in Ns for i in range(len(X0)) if (N, i) not in results]
     payloads = [{"model": prob_bytes, "model_key": model_key, "steady_state": ss, "options": opts,
                  "N": N, "scheme": s.value, "x0": X0[i], "idx": i, "steps": int(steps),
-                 "fixed_point_tol": fixed_point_tol} for N, i in todo]
+                 "fixed_point_tol": fixed_point_tol, "accelerate": bool(accelerate)} for N, i in todo]
     computed = 0
 
     def record(r: dict) -> None:
@@ -417,4 +424,4 @@ def stabilizing_horizon(prob: EconomicOCP, scheme, initial_states, N_values: Ite
                         computed=computed, resumed=resumed, x_bar=ss.x.copy(),
                         x_scale=linearize(prob, ss).scaling.x.copy(),
                         settings={"steps": int(steps), "fixed_point_tol": fixed_point_tol,
-                                  "method": opts.method})
+                                  "method": opts.method, "accelerate": bool(accelerate)})

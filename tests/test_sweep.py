@@ -138,6 +138,21 @@ def test_different_study_refused(tmp_path, cstr, cstr_ss, states):
                                quiet=True)
 
 
+def test_a_store_of_plain_loops_is_not_taken_for_accelerated_ones(tmp_path, cstr, cstr_ss, states):
+    """accelerate changes what a sample holds (its trajectory after a jump): it is part of the store's key."""
+    db = str(tmp_path / "s.sqlite")
+    plain = lq.stabilizing_horizon(cstr, "ii", states[:1], (3,), steady_state=cstr_ss, store=db, serial=True,
+                                   quiet=True)
+    with pytest.raises(lq.StudyError, match="holds a different study.*accelerate"):
+        lq.stabilizing_horizon(cstr, "ii", states[:1], (3,), steady_state=cstr_ss, store=db, serial=True,
+                               quiet=True, accelerate=True)
+    fast = lq.stabilizing_horizon(cstr, "ii", states[:1], (3,), steady_state=cstr_ss, serial=True, quiet=True,
+                                  accelerate=True)
+    a, b = plain.results[(3, 0)], fast.results[(3, 0)]
+    assert b["jumps"] > 0 and b["steps"] < a["steps"] and a["jumps"] == 0
+    assert b["deviation"] == pytest.approx(a["deviation"], rel=1e-7)
+
+
 def test_bad_initial_states(cstr, cstr_ss):
     with pytest.raises(ModelError, match=r"initial_states must have shape \(M, 2\)"):
         lq.stabilizing_horizon(cstr, "ii", [[0.1, 0.2, 0.3]], (1,), steady_state=cstr_ss, serial=True)

@@ -90,6 +90,10 @@ def _meaning(rep: dict) -> list[str]:
     if cl:
         r = cl.get("slowest_mode")
         L[0] += f" Closed loops ran up to {cl['steps']} steps, stopping early at a fixed point"
+        if cl.get("accelerated"):
+            L[0] += (f" (a step moving the state by at most {cl.get('fixed_point_tol', 1e-10):.0e}), reached by "
+                     "Steffensen's acceleration where a loop converges along real modes (its limit extrapolated, "
+                     "then verified by that step: lqempc.fixed_point)")
         if r is not None and np.isfinite(r) and 0 < r < 1:
             need = int(np.ceil(np.log(cl["rho"]) / np.log(r)))
             L[0] += (f"; the slowest mode of the LQ closed loop (|λ| = {num(r)}) takes about {need} steps to bring a "

@@ -61,7 +61,8 @@ def _steps(ctx: StudyContext) -> int:
         st = ctx.settings
         steps, r = closed_loop_steps(ctx.lqa, st.rho, st.steps)
         ctx.cache["steps"] = steps
-        ctx.rep["closed_loop_length"] = {"steps": steps, "base": st.steps, "slowest_mode": r, "rho": st.rho}
+        ctx.rep["closed_loop_length"] = {"steps": steps, "base": st.steps, "slowest_mode": r, "rho": st.rho,
+                                         "fixed_point_tol": st.fixed_point_tol, "accelerated": True}
     return ctx.cache["steps"]
 
 
@@ -133,7 +134,7 @@ def _sweep(ctx: StudyContext, scheme: str, X0, Ns):
     st = ctx.settings
     return stabilizing_horizon(ctx.prob, scheme, X0, Ns, steady_state=ctx.ss, executor=ctx.executor,
                                steps=_steps(ctx), fixed_point_tol=st.fixed_point_tol, quiet=ctx.quiet,
-                               store=_store(ctx, scheme))
+                               store=_store(ctx, scheme), accelerate=True)
 
 
 def _box(ctx):

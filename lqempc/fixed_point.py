@@ -1,0 +1,129 @@
+r"""The eventual state of a closed loop, reached by extrapolating its own iteration.
+
+A converging EMPC closed loop :math:`\hat x_{i+1} = \Phi(\hat x_i) = f(\hat x_i, \kappa_N(\hat x_i))`
+ends at a fixed point :math:`x^\star = \Phi(x^\star)` (the paper's eventual
+deviation is :math:`|x^\star - \bar x|`), and it approaches it linearly:
+:math:`\hat x_{i+1} - x^\star \approx M(\hat x_i - x^\star)`, :math:`M = \Phi'(x^\star)`.
+Where :math:`M` has a slow mode (the paper's reactor: its uncontrollable
+mode contracts by 0.88 per step, the next by 0.73), the plain loop needs
+:math:`\log(\mathrm{tol})/\log r` steps, each an OCP solve: 161 for the
+reactor's scheme (ii) at N = 10 to :math:`10^{-10}`, 314 for van de Vusse.
+
+:class:`Steffensen` watches the loop and, once the last differences of the
+states fit a linear iteration with at most three contracting modes, proposes
+that iteration's limit (minimal polynomial extrapolation; with one mode,
+Aitken's :math:`\Delta^2`).  The loop goes on from there and stops, as
+without acceleration, only where one closed-loop step moves the state by at
+most ``fixed_point_tol``: the end state is a fixed point of :math:`\Phi` in
+every case, verified by :math:`\Phi` itself.  States are gathered again after
+each jump (Steffensen's method).  Measured (``simulate_closed_loop(...,
+fixed_point_tol=1e-10)``, plain → accelerated steps, the end states within
+:math:`2\cdot 10^{-9}`): the reactor, scheme (ii), N = 10 from (0.1, 0.2), 161 →
+13; scheme (iii), N = 5, 147 → 12; the chain at nx = 8, 156 → 60; van de
+Vusse, scheme (ii), N = 4 and 8, 314 → 121 and 242 → 73; the evaporator,
+N = 10, not settled in 400 steps → 73.
+
+The trajectory of an accelerated loop is the plain closed loop from
+:math:`\hat x_0` only up to the first jump; :attr:`lqempc.ClosedLoop.jumps`
+names the extrapolated states.  It is an option
+(``simulate_closed_loop(..., accelerate=True)``), which the studies take for
+their eventual deviations.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+__all__ = ["Steffensen"]
+
+#: a fit of the differences counts when its residual is below this fraction of the last difference
+FIT = 1e-2
+#: no extrapolation whose weights sum (in absolute value) beyond this: modes near 1 amplify every error
+AMPLIFICATION = 1e3
+#: every fitted mode must contract by this much (a mode at -1 is a period-2 cycle, not convergence)
+R_MAX = 0.99
+#: at most this many modes fitted
+MAX_MODES = 3
+
+
+class Steffensen:
+    r"""Minimal polynomial extrapolation of a linearly converging sequence of states, restarted after each jump.
+
+    Parameters
+    ----------
+    lo, hi : ndarray
+        The state box; a proposal outside it is not made.
+    tol : float
+        The loop's fixed-point tolerance; differences at or below it propose nothing (the loop stops).
+
+    Notes
+    -----
+    With the states :math:`x_0, \dots, x_{k+1}` since the last restart and
+    their differences :math:`d_j = x_{j+1} - x_j`, the smallest
+    :math:`k \le \min(n_x, 3)` is sought whose least-squares fit
+    :math:`\sum_{j<k} c_j d_j + d_k \approx 0` leaves a residual below 1 %
+    of :math:`|d_k|` (for :math:`k = 1`: the differences are collinear,
+    :math:`d_1 \approx r d_0`).  With :math:`c_k = 1` and
+    :math:`\gamma = c / \sum_j c_j` the proposal is
+    :math:`x^\star = \sum_j \gamma_j x_j`, exact for a linear iteration
+    with :math:`k` modes excited (for :math:`k = 1` it is Aitken's
+    :math:`x_1 + r d_0/(1 - r)`).  It is declined unless every root of
+    :math:`\sum_j c_j z^j` (the fitted modes) lies inside :math:`|z| < 0.99`
+    (a root at :math:`-1` is a period-2 cycle, whose midpoint is no limit),
+    where :math:`\sum_j |\gamma_j| > 1000` (a mode near 1 amplifies every
+    error) and outside the box.
+
+    Examples
+    --------
+    The linear iteration ``x ← x* + M (x - x*)`` with two real modes:
+
+    >>> import numpy as np
+    >>> M, xs = np.array([[0.9, 0.3], [0.0, 0.5]]), np.array([1.0, -1.0])
+    >>> acc, x, steps = Steffensen(np.full(2, -10.0), np.full(2, 10.0), 1e-12), np.zeros(2), 0
+    >>> acc.restart(x)
+    >>> while steps < 200:
+    ...     x_next, steps = xs + M @ (x - xs), steps + 1
+    ...     if np.max(np.abs(x_next - x)) <= 1e-12:
+    ...         break
+    ...     jump = acc.propose(x_next)
+    ...     x = x_next if jump is None else jump
+    >>> bool(np.allclose(x_next, xs, atol=1e-11)), steps < 10
+    (True, True)
+    """
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, tol: float):
+        self.lo, self.hi, self.tol = np.asarray(lo, float), np.asarray(hi, float), float(tol)
+        self._states: list = []
+        self.jumps = 0
+
+    def restart(self, x: np.ndarray) -> None:
+        self._states = [np.array(x, float)]
+
+    def propose(self, x: np.ndarray) -> Optional[np.ndarray]:
+        """Record the next state of the loop; the extrapolated state, or None."""
+        kmax = min(x.size, MAX_MODES)
+        self._states = (self._states + [np.array(x, float)])[-(kmax + 2):]
+        X = np.array(self._states)
+        D = np.diff(X, axis=0)
+        if len(D) < 2 or not np.max(np.abs(D[-1])) > self.tol:
+            return None
+        for k in range(1, min(kmax, len(D) - 1) + 1):
+            Xk, Dk = X[-(k + 2):], D[-(k + 1):]  # x_0..x_{k+1}, d_0..d_k
+            c = np.linalg.lstsq(Dk[:k].T, -Dk[k], rcond=None)[0]
+            if np.linalg.norm(Dk[:k].T @ c + Dk[k]) > FIT * np.linalg.norm(Dk[k]):
+                continue
+            c = np.append(c, 1.0)
+            if not np.all(np.abs(np.roots(c[::-1])) < R_MAX):  # every fitted mode contracts (no cycle, no growth)
+                return None
+            gamma = c / c.sum()
+            if np.abs(gamma).sum() > AMPLIFICATION:
+                return None
+            x_star = gamma @ Xk[:k + 1]
+            if not (np.all(np.isfinite(x_star)) and np.all(x_star >= self.lo) and np.all(x_star <= self.hi)):
+                return None
+            self.jumps += 1
+            self.restart(x_star)
+            return x_star
+        return None
