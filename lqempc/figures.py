@@ -91,7 +91,9 @@ def _lq_errors(ctx, out):
     return plotting.plot_lq_errors(comps, left_out=left)
 
 
-def _lq_trajectories(ctx, out):
+def _lq_trajectory_data(ctx) -> tuple:
+    """``(x̂, nonlinear solution, LQ solution)`` of scheme (iii) at the study's N, solved where the solvers are
+    cached (the study's process), so that the figure's worker only draws."""
     from .lq import linearize
     from .ocp import ocp_solver
     from .qp import lq_solver
@@ -102,6 +104,12 @@ def _lq_trajectories(ctx, out):
     x_tr = np.clip(ss.x + 0.15 * span * np.array([1.0] + [-1.0] * (prob.nx - 1)), prob.x_lb, prob.x_ub)
     lqs = lq_solver(linearize(prob, ss), st.N, "iii", method="clarabel").solve(x_tr)
     nl = ocp_solver(prob, st.N, "iii", steady_state=ss).solve(x_tr)
+    return x_tr, nl, lqs
+
+
+def _lq_trajectories(ctx, out):
+    prob, ss, st = ctx.prob, ctx.ss, ctx.settings
+    x_tr, nl, lqs = ctx.data if getattr(ctx, "data", None) is not None else _lq_trajectory_data(ctx)
     if not (lqs.success and nl.success):
         raise RuntimeError(f"a solve failed (LQ: {lqs.status}, nonlinear: {nl.status})")
     return plotting.plot_lq_trajectories(nl, lqs, ss.x, ss.u, ss.lam,
@@ -114,27 +122,70 @@ FIGURES = (("fig1_left", _fig1_left, ("min_time",)), ("fig1_right", _fig1_right,
            ("lq_trajectories", _lq_trajectories, ()))
 
 
+def _draw(payload: dict) -> tuple:
+    """One figure as PNG bytes, ``(name, png, None)`` or ``(name, None, reason)``; runs in a worker process
+    (or inline) from the report's data, so a cluster's workers need no access to the study folder."""
+    import io
+
+    from .parallel import worker_model
+
+    plt = plotting._plt()
+    name = payload["name"]
+    ctx = SimpleNamespace(rep=payload["rep"], ss=payload["ss"], settings=payload["settings"],
+                          paper=payload["paper"], prob=worker_model(payload["model"], payload["model_key"]),
+                          data=payload.get("data"))
+    try:
+        fig = dict((n, fn) for n, fn, _ in FIGURES)[name](ctx, None)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110)
+        plt.close(fig)
+        return name, buf.getvalue(), None
+    except Exception as exc:  # one failed figure does not stop the others
+        return name, None, f"{type(exc).__name__}: {exc}"
+
+
 def study_figures(ctx) -> tuple[dict, dict]:
     """Draw every figure whose data is in the report; returns ``(drawn, not_drawn)``.
 
     ``drawn`` maps a name to its PNG file in ``ctx.out``; ``not_drawn`` maps
-    a name to the reason (missing data or the error).
+    a name to the reason (missing data or the error).  The figures are drawn
+    on the study's executor, side by side (1.9 s one after the other for the
+    paper's reactor, matplotlib's import included), and written here.
     """
-    import matplotlib.pyplot as plt
+    from .parallel import model_payload, run_tasks
 
-    drawn, failed = {}, {}
+    drawn, failed, todo = {}, {}, []
     for name, fn, needs in FIGURES:
         missing = [k for k in needs if k not in ctx.rep]
         if name == "fig1_right" and "ii" not in ctx.rep.get("table1", {}):
             missing.append("table1.ii")
         if missing:
             failed[name] = f"no data ({', '.join(missing)} not computed)"
-            continue
-        try:
-            fig = fn(ctx, ctx.out)
-            fig.savefig(ctx.out / f"{name}.png", dpi=110)
-            plt.close(fig)
+        else:
+            todo.append(name)
+    model, key = model_payload(ctx.prob)
+    payloads = [{"name": n, "rep": ctx.rep, "ss": ctx.ss, "settings": ctx.settings, "paper": ctx.paper,
+                 "model": model, "model_key": key} for n in sorted(todo, key=_COST.get, reverse=True)]
+    for p in payloads:
+        if p["name"] == "lq_trajectories":
+            try:
+                p["data"] = _lq_trajectory_data(ctx)
+            except Exception as exc:  # recorded as that figure's failure; the others are drawn
+                failed["lq_trajectories"] = f"{type(exc).__name__}: {exc}"
+    payloads = [p for p in payloads if p["name"] not in failed]
+
+    def record(r: tuple) -> None:
+        name, png, why = r
+        if png is None:
+            failed[name] = why
+        else:
+            (ctx.out / f"{name}.png").write_bytes(png)
             drawn[name] = f"{name}.png"
-        except Exception as exc:  # one failed figure does not stop the others
-            failed[name] = f"{type(exc).__name__}: {exc}"
-    return drawn, failed
+
+    run_tasks(_draw, payloads, record, executor=getattr(ctx, "executor", None), quiet=True,
+              serial=getattr(ctx, "executor", None) is None)
+    return {n: drawn[n] for n, _, _ in FIGURES if n in drawn}, failed
+
+
+#: seconds each figure took for the paper's reactor (the longest are sent first)
+_COST = {"lq_errors": 0.45, "fig1_left": 0.4, "adjoints": 0.3, "lq_trajectories": 0.3, "fig1_right": 0.2}

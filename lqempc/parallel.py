@@ -91,6 +91,15 @@ def process_pool(workers: Optional[int] = None) -> ProcessPoolExecutor:
                                initializer=_worker_init, initargs=(os.getpid(), noise.is_verbose()))
 
 
+def _warm_up() -> int:
+    """A study's first task on each worker: matplotlib imported (0.4 s) while the driver solves the steady
+    state, so that the figures, drawn on the workers at the end, do not wait for it."""
+    from . import plotting
+
+    plotting._plt()
+    return os.getpid()
+
+
 def _context():
     """The workers' start method: ``forkserver`` where there is one, else ``spawn``; never ``fork``.
 
@@ -125,6 +134,8 @@ def study_executor(workers: Optional[int] = None, scheduler: Optional[str] = Non
 
     if scheduler is None:
         ex = process_pool(workers)
+        for _ in range(workers or os.cpu_count() or 1):  # start the workers now, beside the first serial stages
+            ex.submit(_warm_up)
         try:
             yield ex
         finally:
