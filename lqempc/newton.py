@@ -50,6 +50,12 @@ same NLP in stage-wise order solved by Ipopt and by FATROP:
   terms stacked, and the recursions compiled for the reduced width: 1.6 ms
   (FATROP 1.8 ms), van de Vusse 9.0 → 6.6 ms (FATROP 15.2 ms).
 
+- The reactor and the reactor chain at nx = 8, interior: a warm step is one
+  or two Newton iterations, and four fifths of its time were the overhead of
+  some forty numpy and CasADi calls around them.  Fused into one CasADi
+  function per iteration (:mod:`lqempc.newton_fused`): 0.30 → 0.09 ms and
+  0.54 → 0.28 ms a step (FATROP 0.31 and 0.75 ms, the same run).
+
 Written here by hand, not taken from a QP solver, because none of those
 CasADi offers fitted the interior case when measured (nx = 64, N = 20 on
 ``models.cstr_chain``, one warm-started SQP iteration of the unrotated OCP,

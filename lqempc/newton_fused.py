@@ -22,12 +22,13 @@ violated); anything else is handed to the iteration-by-iteration path, which
 decides as before.
 
 Measured (``python analysis/bench.py --section peers``, scheme (iii), N = 20,
-median step of a warm-started closed loop) on the reactor and the chain at
-``nx = 8``; the figures are in the README's peers table.  The function is
-used where the stage is small (``nx + 1 + nu <= FUSED_MAX``, ``nu <= 3``:
-``ca.solve`` on an SX pivot is explicit); from there on the scalar virtual
-machine's ``O((nx + nu)^3)`` operations per stage cost more than numpy's
-BLAS products, and the chain at ``nx = 32`` keeps the stage-by-stage path.
+median step of a warm-started closed loop, the previous release side by
+side): the reactor 0.30 → 0.09 ms, the chain at ``nx = 8`` 0.54 → 0.28 ms
+(FATROP 0.31 and 0.75 ms).  The function is used where the stage is small
+(``nx + 1 + nu <= FUSED_MAX``, ``nu <= 3``: ``ca.solve`` on an SX pivot is
+explicit); from there on the scalar virtual machine's ``O((nx + nu)^3)``
+operations per stage cost more than numpy's BLAS products, and the chain at
+``nx = 32`` keeps the stage-by-stage path.
 """
 
 from __future__ import annotations
@@ -105,6 +106,47 @@ def _blocks(n: int, width: int) -> list:
     return [k * width + j for k in range(n - 1, -1, -1) for j in range(width)]
 
 
+def _at_iterate(nw, x0, X, U, L) -> tuple:
+    """The stage data at the iterate, in reverse stage order (the backward recursion's), and its tests
+    ``(primal, dual, finiteness sum, cost, rows' max)``."""
+    N, nx, nu, nh = nw.N, nw.prob.nx, nw.prob.nu, nw.prob.nh
+    rev, nxt = list(range(N - 1, -1, -1)), list(range(N, 0, -1))
+    F, J, G, H, ell, h = nw.stages.function(X[:, rev], U[:, rev], L[:, nxt], ca.DM(nh, N))[:6]
+    c = F - X[:, nxt]  # gaps, stages N-1 .. 0
+    du = _dual_stage(nx, nu).map(N)(J, G, L[:, nxt], L[:, rev])
+    qN = ca.DM(nw.qN.reshape(-1, 1))
+    pr = ca.fmax(ca.mmax(ca.fabs(x0 - X[:, 0])), ca.mmax(ca.fabs(c)))
+    d = ca.fmax(ca.mmax(ca.fabs(du)), ca.mmax(ca.fabs(qN - L[:, N])))
+    fin = sum(ca.sum2(ca.sum1(a)) for a in (F, J, G, H, L))
+    return (J, G, H, c), ca.vertcat(pr, d, fin, ca.sum2(ell), _rows_max(X, U, h, nw.stages.bounds))
+
+
+def _step(nw, x0, X, U, data) -> tuple:
+    """The backward recursion over the reversed stages, then the forward pass: ``(X⁺, U⁺, λ⁺, Q^uu)``."""
+    N, nx, nu = nw.N, nw.prob.nx, nw.prob.nu
+    m, nz = nx + 1, nx + nu
+    J, G, H, c = data
+    PN = ca.DM(m, m)
+    PN[:nx, nx] = nw.qN
+    PN[nx, :nx] = nw.qN.reshape(1, -1)
+    Ps, Ks, Quu = _backward_stage(nx, nu).mapaccum("fused_backward_N", N)(PN, J, G, H, c)
+    # forward order again: stages 0 .. N-1
+    Jf, cf = J[:, _blocks(N, nz)], c[:, list(range(N - 1, -1, -1))]
+    Kf, Pf = Ks[:, _blocks(N, m)], Ps[:, _blocks(N, m)]
+    xh0 = ca.vertcat(x0 - X[:, 0], 1.0)
+    Xn, V, Lam = _forward_stage(nx, nu).mapaccum("fused_forward_N", N)(xh0, Jf, cf, Kf, Pf)
+    return X + ca.horzcat(xh0[:nx], Xn[:nx, :]), U + V, ca.horzcat(Lam, ca.DM(nw.qN.reshape(-1, 1))), Quu
+
+
+def _at_new_point(nw, x0, X1, U1, L1) -> ca.MX:
+    """The tests at the new iterate: ``(primal, dual, finiteness sum, cost, rows' max)`` (``λ_N = q_N``)."""
+    N = nw.N
+    c1, du1, ell1, h1 = _check_stage(nw.prob).map(N)(X1[:, :N], U1, X1[:, 1:], L1[:, :N], L1[:, 1:])
+    pr = ca.fmax(ca.mmax(ca.fabs(x0 - X1[:, 0])), ca.mmax(ca.fabs(c1)))
+    fin = ca.sum2(ca.sum1(c1)) + ca.sum2(ca.sum1(du1)) + ca.sum2(ca.sum1(L1)) + ca.sum2(ell1)
+    return ca.vertcat(pr, ca.mmax(ca.fabs(du1)), fin, ca.sum2(ell1), _rows_max(X1, U1, h1, nw.stages.bounds))
+
+
 class FusedIteration:
     """The interior Newton iteration of one :class:`~lqempc.newton.RiccatiNewton` as one CasADi function.
 
@@ -120,39 +162,11 @@ class FusedIteration:
 
     def __init__(self, nw):
         prob, N = nw.prob, nw.N
-        nx, nu, nh = prob.nx, prob.nu, prob.nh
-        nz, m = nx + nu, nx + 1
-        self.N, self.nx, self.nu = N, nx, nu
+        nx, nu = prob.nx, prob.nu
         x0, X, U, L = ca.MX.sym("x0", nx), ca.MX.sym("X", nx, N + 1), ca.MX.sym("U", nu, N), ca.MX.sym("L", nx, N + 1)
-        rev = list(range(N - 1, -1, -1))
-        F, J, G, H, ell, h = nw.stages.function(X[:, rev], U[:, rev], L[:, [k + 1 for k in rev]], ca.DM(nh, N))[:6]
-        c = F - X[:, [k + 1 for k in rev]]  # gaps, stages N-1 .. 0
-        chk = _check_stage(prob).map(N)
-        qN = ca.DM(nw.qN.reshape(-1, 1))
-        du0 = _dual_stage(nx, nu).map(N)(J, G, L[:, [k + 1 for k in rev]], L[:, rev])
-        pr0 = ca.fmax(ca.mmax(ca.fabs(x0 - X[:, 0])), ca.mmax(ca.fabs(c)))
-        d0 = ca.fmax(ca.mmax(ca.fabs(du0)), ca.mmax(ca.fabs(qN - L[:, N])))
-        fin0 = ca.sum2(ca.sum1(F)) + ca.sum2(ca.sum1(J)) + ca.sum2(ca.sum1(G)) + ca.sum2(ca.sum1(H)) \
-            + ca.sum2(ca.sum1(L))
-        g0 = _rows_max(X, U, h, nw.stages.bounds)
-        PN = ca.DM(m, m)
-        PN[:nx, nx] = nw.qN
-        PN[nx, :nx] = nw.qN.reshape(1, -1)
-        Ps, Ks, Quu = _backward_stage(nx, nu).mapaccum("fused_backward_N", N)(PN, J, G, H, c)
-        # forward order again: stages 0 .. N-1
-        Jf, cf = J[:, _blocks(N, nz)], c[:, rev]
-        Kf, Pf = Ks[:, _blocks(N, m)], Ps[:, _blocks(N, m)]
-        xh0 = ca.vertcat(x0 - X[:, 0], 1.0)
-        Xn, V, Lam = _forward_stage(nx, nu).mapaccum("fused_forward_N", N)(xh0, Jf, cf, Kf, Pf)
-        X1 = X + ca.horzcat(xh0[:nx], Xn[:nx, :])
-        U1 = U + V
-        L1 = ca.horzcat(Lam, qN)
-        c1, du1, ell1, h1 = chk(X1[:, :N], U1, X1[:, 1:], L1[:, :N], L1[:, 1:])
-        pr1 = ca.fmax(ca.mmax(ca.fabs(x0 - X1[:, 0])), ca.mmax(ca.fabs(c1)))
-        d1 = ca.mmax(ca.fabs(du1))  # λ_N = q_N exactly
-        fin1 = ca.sum2(ca.sum1(c1)) + ca.sum2(ca.sum1(du1)) + ca.sum2(ca.sum1(L1)) + ca.sum2(ell1)
-        s0 = ca.vertcat(pr0, d0, fin0, ca.sum2(ell), g0)
-        s1 = ca.vertcat(pr1, d1, fin1, ca.sum2(ell1), _rows_max(X1, U1, h1, nw.stages.bounds))
+        data, s0 = _at_iterate(nw, x0, X, U, L)
+        X1, U1, L1, Quu = _step(nw, x0, X, U, data)
+        s1 = _at_new_point(nw, x0, X1, U1, L1)
         self._F = ca.Function("fused_newton", [x0, X, U, L], [X1, U1, L1, Quu, s0, s1])
         self._outs = (np.zeros((N + 1, nx)), np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N, nu, nu)),
                       np.zeros(5), np.zeros(5))
