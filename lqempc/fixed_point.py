@@ -16,12 +16,23 @@ Aitken's :math:`\Delta^2`).  The loop goes on from there and stops, as
 without acceleration, only where one closed-loop step moves the state by at
 most ``fixed_point_tol``: the end state is a fixed point of :math:`\Phi` in
 every case, verified by :math:`\Phi` itself.  States are gathered again after
-each jump (Steffensen's method).  Measured (``simulate_closed_loop(...,
-fixed_point_tol=1e-10)``, plain → accelerated steps, the end states within
-:math:`2\cdot 10^{-9}`): the reactor, scheme (ii), N = 10 from (0.1, 0.2), 161 →
-13; scheme (iii), N = 5, 147 → 12; the chain at nx = 8, 156 → 60; van de
-Vusse, scheme (ii), N = 4 and 8, 314 → 121 and 242 → 73; the evaporator,
-N = 10, not settled in 400 steps → 73.
+each jump (Steffensen's method).
+
+A fit alone proves little: with :math:`k = n_x` modes any :math:`k + 2`
+states fit exactly.  So the same fit must hold on the window one state
+earlier and give the same limit (to 1 % of the jump): on a limit cycle the
+two disagree, and nothing is proposed.  This was found on the
+Rosenzweig–MacArthur predator–prey model with harvest, whose scheme (ii)
+closed loop at N = 8 from (3.5, 0.5) circles a limit cycle (still moving by
+0.88 a step after 3000 steps): fitted on one window only, a jump landed on
+the fixed point (2.19, 1.44) and the loop stopped there, a fixed point it
+never reaches.
+
+Measured (``simulate_closed_loop(..., fixed_point_tol=1e-10)``, plain →
+accelerated steps, the end states within :math:`2\cdot 10^{-9}`): the reactor,
+scheme (ii), N = 10 from (0.1, 0.2), 161 → 21; scheme (iii), N = 5, 147 → 20;
+the chain at nx = 8, 156 → 126; van de Vusse, scheme (ii), N = 4 and 8, 314 →
+137 and 242 → 65; the evaporator, N = 10, not settled in 400 steps → 131.
 
 The trajectory of an accelerated loop is the plain closed loop from
 :math:`\hat x_0` only up to the first jump; :attr:`lqempc.ClosedLoop.jumps`
@@ -44,6 +55,8 @@ FIT = 1e-2
 AMPLIFICATION = 1e3
 #: every fitted mode must contract by this much (a mode at -1 is a period-2 cycle, not convergence)
 R_MAX = 0.99
+#: the limits extrapolated from two windows one state apart must agree to this fraction of the jump
+AGREE = 1e-2
 #: at most this many modes fitted
 MAX_MODES = 3
 
@@ -69,7 +82,9 @@ class Steffensen:
     :math:`\gamma = c / \sum_j c_j` the proposal is
     :math:`x^\star = \sum_j \gamma_j x_j`, exact for a linear iteration
     with :math:`k` modes excited (for :math:`k = 1` it is Aitken's
-    :math:`x_1 + r d_0/(1 - r)`).  It is declined unless every root of
+    :math:`x_1 + r d_0/(1 - r)`).  The window one state earlier must fit the
+    same number of modes and give a limit within 1 % of the jump.  It is
+    declined unless every root of
     :math:`\sum_j c_j z^j` (the fitted modes) lies inside :math:`|z| < 0.99`
     (a root at :math:`-1` is a period-2 cycle, whose midpoint is no limit),
     where :math:`\sum_j |\gamma_j| > 1000` (a mode near 1 amplifies every
@@ -104,26 +119,36 @@ class Steffensen:
     def propose(self, x: np.ndarray) -> Optional[np.ndarray]:
         """Record the next state of the loop; the extrapolated state, or None."""
         kmax = min(x.size, MAX_MODES)
-        self._states = (self._states + [np.array(x, float)])[-(kmax + 2):]
+        self._states = (self._states + [np.array(x, float)])[-(kmax + 3):]
         X = np.array(self._states)
-        D = np.diff(X, axis=0)
-        if len(D) < 2 or not np.max(np.abs(D[-1])) > self.tol:
+        if len(X) < 4 or not np.max(np.abs(X[-1] - X[-2])) > self.tol:
             return None
-        for k in range(1, min(kmax, len(D) - 1) + 1):
-            Xk, Dk = X[-(k + 2):], D[-(k + 1):]  # x_0..x_{k+1}, d_0..d_k
-            c = np.linalg.lstsq(Dk[:k].T, -Dk[k], rcond=None)[0]
-            if np.linalg.norm(Dk[:k].T @ c + Dk[k]) > FIT * np.linalg.norm(Dk[k]):
+        for k in range(1, min(kmax, len(X) - 3) + 1):
+            # the same k modes must fit the window ending one state earlier, with the same limit
+            a, b = _limit(X[-(k + 3):-1], k), _limit(X[-(k + 2):], k)
+            if a is None or b is None:
                 continue
-            c = np.append(c, 1.0)
-            if not np.all(np.abs(np.roots(c[::-1])) < R_MAX):  # every fitted mode contracts (no cycle, no growth)
+            if np.linalg.norm(a - b) > AGREE * np.linalg.norm(b - X[-1]):
                 return None
-            gamma = c / c.sum()
-            if np.abs(gamma).sum() > AMPLIFICATION:
-                return None
-            x_star = gamma @ Xk[:k + 1]
-            if not (np.all(np.isfinite(x_star)) and np.all(x_star >= self.lo) and np.all(x_star <= self.hi)):
+            if not (np.all(np.isfinite(b)) and np.all(b >= self.lo) and np.all(b <= self.hi)):
                 return None
             self.jumps += 1
-            self.restart(x_star)
-            return x_star
+            self.restart(b)
+            return b
         return None
+
+
+def _limit(X: np.ndarray, k: int) -> Optional[np.ndarray]:
+    """The limit of the linear iteration with ``k`` contracting modes that the states ``x_0..x_{k+1}`` fit
+    (minimal polynomial extrapolation), or None where they fit none."""
+    D = np.diff(X, axis=0)
+    c = np.linalg.lstsq(D[:k].T, -D[k], rcond=None)[0]
+    if np.linalg.norm(D[:k].T @ c + D[k]) > FIT * np.linalg.norm(D[k]):
+        return None
+    c = np.append(c, 1.0)
+    if not np.all(np.abs(np.roots(c[::-1])) < R_MAX):  # every fitted mode contracts (no cycle, no growth)
+        return None
+    gamma = c / c.sum()
+    if np.abs(gamma).sum() > AMPLIFICATION:
+        return None
+    return gamma @ X[:k + 1]

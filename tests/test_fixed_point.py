@@ -84,3 +84,43 @@ def test_accelerated_closed_loops_end_at_the_plain_loops_fixed_point(model, sche
     assert ref.success
     step = np.asarray(prob.f(b.x[-1], ref.u[0]), float).ravel()
     assert np.max(np.abs(step - b.x[-1]) / scale) < 1e-7
+
+
+def _rosenzweig_macarthur(dt=0.5):
+    """Rosenzweig–MacArthur predator–prey (r = 1, K = 4, a = h = 1, e = 0.5, m = 0.25) with a harvest
+    effort E on the predator, RK4; the economic cost is the harvest's value less the effort's."""
+    import casadi as ca
+
+    def ode(x, u):
+        g = x[0] / (1 + x[0])
+        return ca.vertcat(x[0] * (1 - x[0] / 4.0) - g * x[1], 0.5 * g * x[1] - 0.25 * x[1] - u[0] * x[1])
+
+    def f(x, u):
+        k1 = ode(x, u)
+        k2 = ode(x + dt / 2 * k1, u)
+        k3 = ode(x + dt / 2 * k2, u)
+        k4 = ode(x + dt * k3, u)
+        return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    return lq.EconomicOCP(f, lambda x, u: dt * (-u[0] * x[1] + 0.5 * u[0] ** 2), 2, 1,
+                          x_bounds=([0, 0], [10, 10]), u_bounds=([0.0], [2.0]))
+
+
+def test_a_loop_on_a_limit_cycle_is_not_stopped_at_a_fixed_point():
+    """Scheme (ii) at N = 8 from (3.5, 0.5) circles a limit cycle; from (2, 1) it converges (slowly) to the
+    fixed point near (2.19, 1.44). The accelerated loop must not claim that fixed point from (3.5, 0.5)."""
+    prob = _rosenzweig_macarthur()
+    ss = lq.solve_steady_state(prob)
+    cyc = lq.simulate_closed_loop(prob, [3.5, 0.5], 8, "ii", 400, steady_state=ss, fixed_point_tol=1e-10)
+    assert not cyc.stopped_early and np.abs(np.diff(cyc.x[-60:], axis=0)).max() > 0.1  # still circling
+    # no window of the cycle's states proposes a jump (fitted on one window only, 77 of these 390 did)
+    for start in range(390):
+        acc = Steffensen(prob.x_lb, prob.x_ub, 1e-10)
+        acc.restart(cyc.x[start])
+        assert all(acc.propose(x) is None for x in cyc.x[start + 1:start + 6]), start
+    fast = lq.simulate_closed_loop(prob, [3.5, 0.5], 8, "ii", 400, steady_state=ss, fixed_point_tol=1e-10,
+                                   accelerate=True)
+    assert not fast.stopped_early
+    conv = lq.simulate_closed_loop(prob, [2.0, 1.0], 8, "ii", 400, steady_state=ss, fixed_point_tol=1e-10,
+                                   accelerate=True)
+    assert conv.stopped_early and conv.jumps
