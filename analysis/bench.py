@@ -208,8 +208,10 @@ def bench_reproduce(repeats: int) -> None:
         with tempfile.TemporaryDirectory() as d:
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.perf_counter()
+            # run from the temporary folder: "-m" puts the working directory first on sys.path, and a
+            # checkout's lqempc there would shadow the one on PYTHONPATH (a previous release side by side)
             r = subprocess.run([sys.executable, "-m", "lqempc.cli", *args, "--out", d, "--quiet"],
-                               capture_output=True, text=True)
+                               capture_output=True, text=True, cwd=d)
             wall = time.perf_counter() - t0
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
             cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)

@@ -26,9 +26,11 @@ median step of a warm-started closed loop, the previous release side by
 side): the reactor 0.30 → 0.09 ms, the chain at ``nx = 8`` 0.54 → 0.28 ms
 (FATROP 0.31 and 0.75 ms).  The function is used where the stage is small
 (``nx + 1 + nu <= FUSED_MAX``, ``nu <= 3``: ``ca.solve`` on an SX pivot is
-explicit); from there on the scalar virtual machine's ``O((nx + nu)^3)``
-operations per stage cost more than numpy's BLAS products, and the chain at
-``nx = 32`` keeps the stage-by-stage path.
+explicit): its scalar virtual machine's ``O((nx + nu)^3)`` operations per
+stage grow faster than numpy's BLAS products.  Median step on the chains
+(one input), fused against stage by stage: nx = 6 0.17 / 0.35 ms, nx = 8
+0.27 / 0.47, nx = 10 0.37 / 0.77, nx = 12 0.54 / 0.53, nx = 14 0.73 / 0.58,
+nx = 16 1.19 / 0.57; hence ``nx + 1 + nu <= 12``.
 """
 
 from __future__ import annotations
