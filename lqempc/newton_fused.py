@@ -159,8 +159,13 @@ class FusedIteration:
 
     @staticmethod
     def applies(nw) -> bool:
+        """Small stages of schemes (ii) and (iii) of a model that is plain SX.  A model that calls an
+        integrator (``EconomicOCP.embedded``) keeps the stage-by-stage path: the paper's reactor integrated
+        by CVODES took 298 ms a solve fused against 68 ms (scheme (ii), N = 5), its sensitivities
+        evaluated through the call node for every output of the fused function."""
         p = nw.prob
-        return nw.scheme is not Scheme.TERMINAL_EQUALITY and p.nu <= 3 and p.nx + 1 + p.nu <= FUSED_MAX
+        return (nw.scheme is not Scheme.TERMINAL_EQUALITY and p.nu <= 3 and p.nx + 1 + p.nu <= FUSED_MAX
+                and not p.embedded)
 
     def __init__(self, nw):
         prob, N = nw.prob, nw.N

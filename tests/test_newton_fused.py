@@ -170,3 +170,6 @@ def test_fusion_applies_to_small_interior_stages_only():
     assert not FusedIteration.applies(RiccatiNewton(lq.models.cstr(), 5, Scheme.TERMINAL_EQUALITY, ss))
     big = lq.models.cstr_chain(16)
     assert not FusedIteration.applies(RiccatiNewton(big, 5, Scheme.LINEAR_PENALTY, lq.solve_steady_state(big)))
+    with pytest.warns(UserWarning, match="embedded call node"):
+        cvodes = lq.models.cstr_cvodes()  # an integrator in f: the stage-by-stage path
+    assert cvodes.embedded and not FusedIteration.applies(RiccatiNewton(cvodes, 5, Scheme.LINEAR_PENALTY, ss))
