@@ -114,8 +114,9 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
     accelerate : bool
         Reach the loop's fixed point by Steffensen's acceleration
         (:mod:`lqempc.fixed_point`; needs ``fixed_point_tol``): where the
-        loop converges along one real mode, its limit is extrapolated and the
-        loop goes on from there, stopping only where a closed-loop step moves
+        last states fit a linear iteration of up to three contracting modes
+        (on two windows, with the same limit), that limit is extrapolated and
+        the loop goes on from there, stopping only where a closed-loop step moves
         the state by at most ``fixed_point_tol``.  The final state is then a
         verified fixed point; the trajectory is not the plain loop's after the
         first jump (``ClosedLoop.jumps``).

@@ -182,8 +182,13 @@ def study_figures(ctx) -> tuple[dict, dict]:
             (ctx.out / f"{name}.png").write_bytes(png)
             drawn[name] = f"{name}.png"
 
-    run_tasks(_draw, payloads, record, executor=getattr(ctx, "executor", None), quiet=True,
-              serial=getattr(ctx, "executor", None) is None)
+    try:
+        run_tasks(_draw, payloads, record, executor=getattr(ctx, "executor", None), quiet=True,
+                  serial=getattr(ctx, "executor", None) is None)
+    except Exception:  # the executor failed (a worker died, a cluster went away): the rest drawn here
+        for p in payloads:
+            if p["name"] not in drawn and p["name"] not in failed:
+                record(_draw(p))
     return {n: drawn[n] for n, _, _ in FIGURES if n in drawn}, failed
 
 

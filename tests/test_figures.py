@@ -9,6 +9,7 @@ shows a raw underscore.
 
 from __future__ import annotations
 
+import concurrent.futures
 import re
 import types
 
@@ -158,3 +159,31 @@ def test_trajectories_keep_curves_off_the_frame_and_legends_off_the_curves(model
         assert not any(_boxes_overlap(box, ax.get_window_extent(renderer)) for ax in fig.axes)
         assert min(t.get_fontsize() for t in leg.get_texts()) >= 9
     assert not any(raw_underscores(t) for t in texts(fig))
+
+
+# --- drawing on the study's executor ---------------------------------------------------------------------
+
+class _BrokenExecutor(concurrent.futures.Executor):
+    def submit(self, fn, *args, **kwargs):
+        raise concurrent.futures.BrokenExecutor("a worker died")
+
+
+def test_figures_are_drawn_here_when_the_executor_fails(quick_report, tmp_path):
+    """A broken executor (a dead worker, a lost cluster) loses no figure: they are drawn in the driver, the
+    same PNGs as drawn without an executor."""
+    _, rep = quick_report
+    prob = lq.models.cstr()
+    ss = lq.solve_steady_state(prob)
+
+    def ctx(out, executor):
+        (tmp_path / out).mkdir()
+        return types.SimpleNamespace(rep=rep, prob=prob, ss=ss, settings=types.SimpleNamespace(**rep["settings"]),
+                                     paper=True, out=tmp_path / out, executor=executor)
+
+    a, b = ctx("serial", None), ctx("broken", _BrokenExecutor())
+    drawn_a, failed_a = figures.study_figures(a)
+    drawn_b, failed_b = figures.study_figures(b)
+    assert set(drawn_a) == {n for n, _, _ in figures.FIGURES} and not failed_a
+    assert drawn_b == drawn_a and not failed_b
+    for name in drawn_a:
+        assert (b.out / f"{name}.png").read_bytes() == (a.out / f"{name}.png").read_bytes()

@@ -1,6 +1,7 @@
 """The fused interior Newton iteration (lqempc.newton_fused) against the iteration-by-iteration path and Ipopt."""
 
 import pathlib
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -170,6 +171,7 @@ def test_fusion_applies_to_small_interior_stages_only():
     assert not FusedIteration.applies(RiccatiNewton(lq.models.cstr(), 5, Scheme.TERMINAL_EQUALITY, ss))
     big = lq.models.cstr_chain(16)
     assert not FusedIteration.applies(RiccatiNewton(big, 5, Scheme.LINEAR_PENALTY, lq.solve_steady_state(big)))
-    with pytest.warns(UserWarning, match="embedded call node"):
+    with warnings.catch_warnings():  # the model's own warning about its embedded call (emitted once)
+        warnings.simplefilter("ignore")
         cvodes = lq.models.cstr_cvodes()  # an integrator in f: the stage-by-stage path
     assert cvodes.embedded and not FusedIteration.applies(RiccatiNewton(cvodes, 5, Scheme.LINEAR_PENALTY, ss))
