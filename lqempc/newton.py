@@ -76,6 +76,7 @@ import numpy as np
 
 from .newton_stages import StageModel, Stages
 from .newton_fused import FusedIteration, interior_start
+from .newton_fused_rows import FusedRows, rows_start
 from .newton_step import NewtonStep
 from .riccati.homogeneous import NOT_PD
 from .problem import EconomicOCP, Scheme
@@ -181,6 +182,7 @@ class RiccatiNewton:
         self.row_scale = row_scales(prob, steady_state, self.stages)
         self._rows_step = None
         self._fused = None if FusedIteration.applies(self) else False
+        self._fused_rows: dict = {}
         self.step = NewtonStep(prob.nx, prob.nu, N, scheme, steady_state.x, self.qN, self.rows)
 
     def terminal_u(self, uN: Optional[np.ndarray]) -> np.ndarray:
@@ -196,6 +198,17 @@ class RiccatiNewton:
         if self._fused is None:
             self._fused = FusedIteration(self)
         return self._fused or None
+
+    def fused_rows(self, W: np.ndarray) -> "FusedRows | None":
+        """The iteration with the bounds of ``W`` held, compiled into one function (:mod:`lqempc.newton_fused_rows`),
+        one per working set (the last eight kept: a closed loop keeps its working set from step to step);
+        None where it does not apply."""
+        key = W.tobytes()
+        if key not in self._fused_rows:
+            if len(self._fused_rows) >= 8:
+                self._fused_rows.pop(next(iter(self._fused_rows)))
+            self._fused_rows[key] = FusedRows(self, W) if FusedRows.applies(self, W) else None
+        return self._fused_rows[key]
 
     @property
     def rows_step(self) -> NewtonStep:
@@ -239,6 +252,12 @@ class RiccatiNewton:
                 return r
             if r is not None:
                 X, U, lam, first = r
+        elif W.any() and self.max_iter > 0 and self.fused_rows(W) is not None:  # bounds held: the same, fused
+            r = rows_start(self, x0, X, U, lam, mu, uN, W)
+            if isinstance(r, NewtonResult):
+                return r
+            if r is not None:
+                X, U, lam, mu, first = r
         for _ in range(self.max_changes + 1):
             r = self._newton(x0, X, U, lam, mu, nu, uN, W, st0, first)
             first = 0

@@ -82,15 +82,16 @@ def _dual_stage(nx: int, nu: int) -> ca.Function:
     return ca.Function("fused_dual", [J, G, lk1, lk], [G + ca.mtimes(J.T, lk1) - ca.vertcat(lk, ca.SX(nu, 1))])
 
 
-def _check_stage(prob) -> ca.Function:
-    """``(x_k, u_k, x_{k+1}, λ_k, λ_{k+1}) -> (gap, ∇_z L_k, ℓ, h)``: what the tests need at a new iterate."""
+def _check_stage(prob, with_gradient: bool = False) -> ca.Function:
+    """``(x_k, u_k, x_{k+1}, λ_k, λ_{k+1}) -> (gap, ∇_z L_k, ℓ, h[, ∇ℓ])``: what the tests need at a new iterate."""
     nx, nu = prob.nx, prob.nu
     x, u, xn = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("xn", nx)
     lk, lk1 = ca.SX.sym("lk", nx), ca.SX.sym("lk1", nx)
     z = ca.vertcat(x, u)
     fx, ell = prob.f(x, u), prob.ell(x, u)
     du = ca.gradient(ell + ca.dot(lk1, fx), z) - ca.vertcat(lk, ca.SX(nu, 1))
-    return ca.Function("fused_check", [x, u, xn, lk, lk1], [fx - xn, du, ell, prob.h(x, u)])
+    outs = [fx - xn, du, ell, prob.h(x, u)] + ([ca.gradient(ell, z)] if with_gradient else [])
+    return ca.Function("fused_check", [x, u, xn, lk, lk1], outs)
 
 
 def _rows_max(X, U, h, bounds) -> ca.MX:

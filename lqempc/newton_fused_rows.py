@@ -1,0 +1,313 @@
+r"""A Newton–Riccati iteration with bounds held in the working set, compiled into one CasADi function.
+
+The economic optimum usually sits on a bound, held at every stage of a
+closed loop (the evaporator's :math:`X_2 \ge 25`, van de Vusse's heat input).
+:mod:`lqempc.newton_fused` fuses the interior iteration; this module fuses the
+iteration for a fixed working set of *bounds* (state bounds from stage 1,
+input bounds), where no stage carries rows to the stage before.  A stage's
+rows (its own input bounds and the next stage's state bounds through the
+linearised dynamics) are held in the saddle-point form of the stage
+
+.. math:: \begin{bmatrix} M_{uu} & F_u^\top \\ F_u & 0 \end{bmatrix}
+          \begin{bmatrix} K_k \\ K^\nu_k \end{bmatrix} = -\begin{bmatrix} M_{u\hat x} \\ F_{\hat x} \end{bmatrix},
+          \qquad \hat P_k = M_{\hat x\hat x} + M_{\hat x u} K_k + F_{\hat x}^\top K^\nu_k,
+
+so that :math:`\delta u_k = K_k \hat x_k` and the rows' multipliers are
+:math:`\nu_k = K^\nu_k \hat x_k`; the reduced Hessian on the face is positive
+definite if and only if the saddle matrix has ``nu`` positive and ``r``
+negative eigenvalues (its inertia, tested in numpy on the stacked matrices).
+The adjoints are :math:`\lambda_k = \hat P_k[:n_x]\hat x_k + G_x^\top\mu_k`
+with the multipliers of the state rows at stage ``k``.
+
+A point is accepted only where the stepwise path would accept it: residuals
+within ``tol``, every multiplier of the working set above ``-tol_μ`` and none
+weakly active, no other row violated, every inertia right.  Anything else is
+handed to :class:`lqempc.newton.RiccatiNewton`'s iteration-by-iteration path
+at the current point, which decides as before (a working-set change, a row
+carried back, a refusal).
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import casadi as ca
+import numpy as np
+
+from .newton_fused import FUSED_MAX, _check_stage, _dual_stage
+from .problem import Scheme
+
+__all__ = ["FusedRows", "rows_start"]
+
+#: largest nu + rows of one stage whose saddle system is solved in SX: CasADi inverts up to 3×3 by minors;
+#: larger systems get a QR without pivoting, which met an exact zero pivot and gave NaN (the evaporator with
+#: an input bound and a state bound at one stage)
+SADDLE_MAX = 3
+
+
+def _rows_of(nw, W: np.ndarray) -> Optional[list]:
+    """Per stage ``k < N``: ``[(kind, i, sign, j), ...]`` (``kind`` "u": an input bound of stage k, "x": a state
+    bound of stage k+1; ``j`` the row of ``g``), or None where a row is not a bound or a stage has too many."""
+    nx, nu, N = nw.prob.nx, nw.prob.nu, nw.N
+    nb = 2 * nx + 2 * nu
+    if W[:, nb:].any() or W[0, :2 * nx].any() or W[N, 2 * nx:].any():
+        return None
+    out = []
+    for k in range(N):
+        rows = [("u", (j - 2 * nx) % nu, 1.0 if j < 2 * nx + nu else -1.0, j) for j in np.nonzero(W[k, 2 * nx:nb])[0] + 2 * nx]
+        rows += [("x", j % nx, 1.0 if j < nx else -1.0, j) for j in np.nonzero(W[k + 1, :2 * nx])[0]]
+        if len(rows) > nu or nu + len(rows) > SADDLE_MAX:
+            return None
+        out.append(rows)
+    return out
+
+
+def _stage_fn(nx: int, nu: int, sig: tuple) -> ca.Function:
+    """``(P̂_{k+1}, [A B], ∇ℓ, H, c, g_rows) -> (P̂_k, K, K^ν, S)`` of a stage with the rows ``sig``."""
+    m, nz, r = nx + 1, nx + nu, len(sig)
+    P = ca.SX.sym("P", m, m)
+    J, G, H, c, gv = (ca.SX.sym("J", nx, nz), ca.SX.sym("G", nz), ca.SX.sym("H", nz, nz), ca.SX.sym("c", nx),
+                      ca.SX.sym("g", r))
+    one = ca.SX(1, m + nu)
+    one[0, nx] = 1.0
+    Jh = ca.vertcat(ca.horzcat(J[:, :nx], c, J[:, nx:]), one)
+    Hh = ca.vertcat(ca.horzcat(H[:nx, :nx], G[:nx], H[:nx, nx:]), ca.horzcat(G[:nx].T, ca.SX(1, 1), G[nx:].T),
+                    ca.horzcat(H[nx:, :nx], G[nx:], H[nx:, nx:]))
+    M = Hh + ca.mtimes([Jh.T, P, Jh])
+    Fx, Fu = ca.SX(r, m), ca.SX(r, nu)
+    for a, (kind, i, s, _) in enumerate(sig):
+        if kind == "u":
+            Fx[a, nx], Fu[a, i] = gv[a], s
+        else:  # s (A_i δx + B_i δu + c_i) + g = 0
+            Fx[a, :nx], Fx[a, nx], Fu[a, :] = s * J[i, :nx], s * c[i] + gv[a], s * J[i, nx:]
+    # rows normalised as the stepwise path does (lqempc.newton_step.stage_constraints: by their largest
+    # coefficient in z); the multipliers are scaled back.  Where the inputs' part is then rank-deficient
+    # (a row the inputs cannot hold: the stepwise path carries it back) FusedRows.stages_ok declines
+    sc = ca.vertcat(*[ca.fmax(ca.fmax(ca.mmax(ca.fabs(Fx[a, :nx])), ca.mmax(ca.fabs(Fu[a, :]))), 1e-300)
+                      for a in range(r)]) if r else ca.SX(0, 1)
+    Fx, Fu = Fx / ca.repmat(sc, 1, m), Fu / ca.repmat(sc, 1, nu)
+    S = ca.vertcat(ca.horzcat(M[m:, m:], Fu.T), ca.horzcat(Fu, ca.SX(r, r)))
+    sol = -ca.solve(S, ca.vertcat(M[m:, :m], Fx))
+    K, Kn = sol[:nu, :], sol[nu:, :] / ca.repmat(sc, 1, m)
+    Fx = Fx * ca.repmat(sc, 1, m)
+    Pk = M[:m, :m] + ca.mtimes(M[:m, m:], K) + ca.mtimes(Fx.T, Kn)
+    return ca.Function("fused_rows_stage", [P, J, G, H, c, gv], [0.5 * (Pk + Pk.T), K, Kn, S])
+
+
+def _row_value(kind, i, s, X, U, k, b):
+    """The row's value ``g_j`` at stage ``k`` (its state bound at ``k + 1``) from the iterate."""
+    xlb, xub, ulb, uub = b
+    if kind == "u":
+        return U[i, k] - uub[i] if s > 0 else ulb[i] - U[i, k]
+    return X[i, k + 1] - xub[i] if s > 0 else xlb[i] - X[i, k + 1]
+
+
+class FusedRows:
+    """The iteration of :class:`~lqempc.newton.RiccatiNewton` for one working set of bounds, as one function.
+
+    Called with ``(x̂, X, U, λ, μ)`` it returns ``(X⁺, U⁺, λ⁺, μ⁺, S, s₀, s₁)``: the new iterate and
+    multipliers, the stages' saddle matrices (flattened), and at both points
+    ``(primal, dual, finiteness sum, cost, min μ on the working set, max g off it, max |∇ℓ|)``.
+    """
+
+    @staticmethod
+    def applies(nw, W: np.ndarray) -> bool:
+        p = nw.prob
+        return (nw.scheme is not Scheme.TERMINAL_EQUALITY and not p.embedded and p.nx + 1 + p.nu <= FUSED_MAX
+                and _rows_of(nw, W) is not None)
+
+    def __init__(self, nw, W: np.ndarray):
+        prob, N = nw.prob, nw.N
+        nx, nu, ng = prob.nx, prob.nu, nw.rows.ng
+        self.rows = _rows_of(nw, W)
+        self.W = W.copy()
+        sym = ca.MX.sym
+        x0, X, U, L, Mu = sym("x0", nx), sym("X", nx, N + 1), sym("U", nu, N), sym("L", nx, N + 1), sym("Mu", ng, N + 1)
+        bounds = nw.stages.bounds
+        st = nw.stages.function(X[:, :N], U, L[:, 1:], ca.DM(prob.nh, N))
+        s0 = self._tests(nw, x0, X, U, L, Mu, st[0], st[2], st[4], st[5], bounds, J=st[1])
+        X1, U1, L1, Mu1, S = self._step(nw, x0, X, U, st, bounds)
+        c1, du1, ell1, h1, g1 = _check_stage(prob, with_gradient=True).map(N)(X1[:, :N], U1, X1[:, 1:], L1[:, :N],
+                                                                                 L1[:, 1:])
+        s1 = self._tests(nw, x0, X1, U1, L1, Mu1, c1 + X1[:, 1:], g1, ell1, h1, bounds, du=du1)
+        outs = [ca.densify(o) for o in (X1, U1, L1, Mu1, S, s0, s1)]  # the buffers are dense arrays
+        self._F = ca.Function("fused_rows_newton", [x0, X, U, L, Mu], outs)
+        self._sizes = [nu + len(r) for r in self.rows]
+        self._groups = self._group_stages()
+        self._outs = (np.zeros((N + 1, nx)), np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N + 1, ng)),
+                      np.zeros(sum(n * n for n in self._sizes)), np.zeros(7), np.zeros(7))
+        self._buf, self._trigger = self._F.buffer()
+        for j, a in enumerate(self._outs):
+            self._buf.set_res(j, memoryview(a))
+
+    def _step(self, nw, x0, X, U, st, bounds) -> tuple:
+        """Backward over the stages (unrolled: their rows differ), then forward: the new iterate and μ."""
+        prob, N = nw.prob, nw.N
+        nx, nu, nz, m, ng = prob.nx, prob.nu, prob.nx + prob.nu, prob.nx + 1, nw.rows.ng
+        F, J, G, H = st[0], st[1], st[2], st[3]
+        fns = {}
+        P = ca.DM(m, m)
+        P[:nx, nx] = nw.qN
+        P[nx, :nx] = nw.qN.reshape(1, -1)
+        Ps, Ks, Kns, Ss = [None] * (N + 1), [None] * N, [None] * N, [None] * N
+        Ps[N] = P
+        for k in range(N - 1, -1, -1):
+            sig = tuple(self.rows[k])
+            if sig not in fns:
+                fns[sig] = _stage_fn(nx, nu, sig)
+            gv = ca.vertcat(*[_row_value(kd, i, s, X, U, k, bounds) for kd, i, s, _ in sig]) if sig else ca.MX(0, 1)
+            Ps[k], Ks[k], Kns[k], Ss[k] = fns[sig](Ps[k + 1], J[:, k * nz:(k + 1) * nz], G[:, k], H[:, k * nz:(k + 1) * nz],
+                                                   F[:, k] - X[:, k + 1], gv)
+        xh = ca.vertcat(x0 - X[:, 0], 1.0)
+        dX, dU, lam, cols = [xh[:nx]], [], [], [[ca.MX(1, 1)] * ng for _ in range(N + 1)]
+        for k in range(N):
+            v, nu_k = ca.mtimes(Ks[k], xh), ca.mtimes(Kns[k], xh)
+            for a, (kind, i, s, j) in enumerate(self.rows[k]):
+                cols[k if kind == "u" else k + 1][j] = nu_k[a]
+            lam.append(ca.mtimes(Ps[k][:nx, :], xh))
+            xh = ca.vertcat(ca.mtimes(J[:, k * nz:k * nz + nx], xh[:nx]) + (F[:, k] - X[:, k + 1]) * xh[nx]
+                            + ca.mtimes(J[:, k * nz + nx:(k + 1) * nz], v), xh[nx])
+            dX.append(xh[:nx])
+            dU.append(v)
+        lam.append(ca.DM(nw.qN.reshape(-1, 1)))
+        Mu1 = ca.horzcat(*[ca.vertcat(*c) for c in cols])
+        L1 = ca.horzcat(*lam) + _state_row_terms(nx, Mu1)
+        S = ca.vertcat(*[ca.vec(s) for s in Ss])
+        return X + ca.horzcat(*dX), U + ca.horzcat(*dU), L1, Mu1, S
+
+    def _tests(self, nw, x0, X, U, L, Mu, Fx, G, ell, h, bounds, J=None, du=None) -> ca.MX:
+        """``(primal, dual, finiteness, cost, min μ_W, max g off W, max |∇ℓ|)`` at ``(X, U, λ, μ)``."""
+        N, nx, nu = nw.N, nw.prob.nx, nw.prob.nu
+        if du is None:
+            du = _dual_stage(nx, nu).map(N)(J, G, L[:, 1:], L[:, :N])
+        du = du + _stage_row_terms(nx, nu, Mu[:, :N])
+        dN = ca.DM(nw.qN.reshape(-1, 1)) - L[:, N] + _state_row_terms(nx, Mu)[:, N]
+        g = _row_values(X, U, h, bounds, nw.rows.ng)
+        iw, io = _indices(self.W, bounds, nx, nu)
+        pr = ca.fmax(ca.mmax(ca.fabs(x0 - X[:, 0])), ca.mmax(ca.fabs(Fx - X[:, 1:])))
+        if iw:
+            pr = ca.fmax(pr, ca.mmax(ca.fabs(g[iw])))
+        d = ca.fmax(ca.mmax(ca.fabs(du)), ca.mmax(ca.fabs(dN)))
+        fin = ca.sum2(ca.sum1(Fx)) + ca.sum2(ca.sum1(du)) + ca.sum2(ca.sum1(L)) + ca.sum2(ell)
+        mu_min = ca.mmin(ca.vec(Mu)[iw]) if iw else ca.MX(np.inf)
+        g_max = ca.mmax(g[io]) if io else ca.MX(-np.inf)
+        return ca.vertcat(pr, d, fin, ca.sum2(ell), mu_min, g_max, ca.mmax(ca.fabs(G)))
+
+    def __call__(self, x0, X, U, lam, mu) -> tuple:
+        ins = [np.ascontiguousarray(a, float) for a in (x0, X, U, lam, mu)]
+        for i, a in enumerate(ins):
+            self._buf.set_arg(i, memoryview(a))
+        self._trigger()
+        return self._outs
+
+    def stages_ok(self, S: np.ndarray) -> bool:
+        """Every stage's rows are held by its inputs (their normalised ``F_u`` of full row rank, as the
+        stepwise path's SVD decides) and its saddle matrix has ``nu`` positive and ``r`` negative eigenvalues
+        (one stacked ``svd`` and ``eigvalsh`` per size of stage)."""
+        if not np.all(np.isfinite(S)):  # a singular saddle matrix, inverted by minors
+            return False
+        for n, r, idx in self._groups:
+            Sk = S[idx].reshape(-1, n, n)
+            if r:
+                sv = np.linalg.svd(Sk[:, n - r:, :n - r], compute_uv=False)
+                if np.any(sv[:, -1] <= 1e-10 * np.maximum(1.0, sv[:, 0])):
+                    return False
+            ev = np.linalg.eigvalsh(Sk)
+            tol = 1e-12 * np.maximum(1.0, np.abs(ev).max(axis=1))
+            if np.any(np.sum(ev > tol[:, None], axis=1) != n - r) or np.any(np.sum(ev < -tol[:, None], axis=1) != r):
+                return False
+        return True
+
+    def _group_stages(self) -> list:
+        """``(n, r, indices into S)`` of the stages with ``n = nu + r`` (their saddle matrices stacked)."""
+        offs = np.cumsum([0] + [n * n for n in self._sizes])
+        groups = {}
+        for k, (n, rows) in enumerate(zip(self._sizes, self.rows)):
+            groups.setdefault((n, len(rows)), []).append(np.arange(offs[k], offs[k] + n * n))
+        return [(n, r, np.concatenate(ix)) for (n, r), ix in groups.items()]
+
+
+def _stage_row_terms(nx: int, nu: int, Mu: ca.MX) -> ca.MX:
+    """``G_zᵀμ`` of the bounds at stages ``0..N-1`` (rows of ``g`` in :class:`lqempc.stage_rows.RowSet` order)."""
+    return ca.vertcat(Mu[:nx, :] - Mu[nx:2 * nx, :], Mu[2 * nx:2 * nx + nu, :] - Mu[2 * nx + nu:2 * nx + 2 * nu, :])
+
+
+def _state_row_terms(nx: int, Mu: ca.MX) -> ca.MX:
+    """``G_xᵀμ`` of the state bounds at every stage."""
+    return Mu[:nx, :] - Mu[nx:2 * nx, :]
+
+
+def _row_values(X, U, h, bounds, ng: int) -> ca.MX:
+    """Every row's value, flattened in the column-major order of ``(ng, N+1)`` (input and ``h`` rows at N: 0)."""
+    xlb, xub, ulb, uub = (ca.DM(np.asarray(b, float).reshape(-1, 1)) for b in bounds)
+    N = U.shape[1]
+    Uf = ca.horzcat(U, ca.MX.zeros(U.shape[0], 1))  # no input rows at N (left out by _indices)
+    hf = ca.horzcat(h, ca.MX.zeros(h.shape[0], 1))
+    g = ca.vertcat(X - ca.repmat(xub, 1, N + 1), ca.repmat(xlb, 1, N + 1) - X, Uf - ca.repmat(uub, 1, N + 1),
+                   ca.repmat(ulb, 1, N + 1) - Uf, hf)
+    return ca.vec(g)
+
+
+def _indices(W: np.ndarray, bounds, nx: int, nu: int) -> tuple:
+    """Flat indices (column-major ``(ng, N+1)``) of the working set's rows and of the other rows that exist."""
+    N1, ng = W.shape
+    xlb, xub, ulb, uub = (np.asarray(b, float) for b in bounds)
+    exists = np.zeros((N1, ng), bool)
+    exists[1:, :nx], exists[1:, nx:2 * nx] = np.isfinite(xub), np.isfinite(xlb)
+    exists[:-1, 2 * nx:2 * nx + nu], exists[:-1, 2 * nx + nu:2 * nx + 2 * nu] = np.isfinite(uub), np.isfinite(ulb)
+    exists[:-1, 2 * nx + 2 * nu:] = True
+    flat = lambda M: [int(k * ng + j) for k, j in zip(*np.nonzero(M))]
+    return flat(W & exists), flat(~W & exists)
+
+
+def rows_start(nw, x0, X, U, lam, mu, uN, W):
+    """The first iterations of :meth:`RiccatiNewton.solve` on a working set of bounds, each one fused call.
+
+    Returns the converged :class:`~lqempc.newton.NewtonResult`, ``(X, U, λ, μ, iterations)`` to go on from
+    with the iteration-by-iteration path, or None where it must decide from the start.
+    """
+    fr = nw.fused_rows(W)
+    tol = nw.tol
+    tol_g = tol * max(1.0, float(np.max(np.abs(np.concatenate([nw.ss.x, nw.ss.u])))))
+    last = np.inf
+    for it in range(nw.max_iter):
+        try:
+            X1, U1, L1, Mu1, S, s0, s1 = fr(x0, X, U, lam, mu)
+        except RuntimeError:
+            return None if it == 0 else (X, U, lam, mu, it)
+        if it == 0:
+            if not np.isfinite(s0[2]):
+                return None
+            if s0[0] <= tol and s0[1] <= tol:
+                r = _accept(nw, X, U, lam, mu, W, s0, uN, 0, tol_g)
+                return r if r is not None else (X, U, lam, mu, 0)
+        if not fr.stages_ok(S):
+            return None if it == 0 else (X, U, lam, mu, it)
+        X, U, lam, mu = X1.copy(), U1.copy(), L1.copy(), Mu1.copy()
+        if not np.isfinite(s1[2]):
+            return X, U, lam, mu, it + 1
+        if s1[0] <= tol and s1[1] <= tol:
+            r = _accept(nw, X, U, lam, mu, W, s1, uN, it + 1, tol_g)
+            return r if r is not None else (X, U, lam, mu, it + 1)
+        res = max(s1[0], s1[1])
+        if res > 0.1 * last:  # no longer converging fast: the explicit saddle solves' accuracy is spent
+            return X, U, lam, mu, it + 1  # (Williams–Otto: du stalled at 1e-7 of 1e6); the stepwise path ends it
+        last = res
+    return X, U, lam, mu, nw.max_iter
+
+
+def _accept(nw, X, U, lam, mu, W, s, uN, its: int, tol_g: float):
+    """The converged result where the working set stands (multipliers clearly positive, no other row
+    violated) and the auxiliary ``u_N`` exists; else None."""
+    from .newton import NewtonResult
+
+    tol_mu = nw.tol * max(1.0, float(s[6]), float(np.abs(lam).max()))
+    if not (s[4] > tol_mu and s[5] <= tol_g):  # a weak or negative multiplier, a violated row: the stepwise path
+        return None
+    uT = None
+    if nw.prob.nh:
+        uT = nw.stages.terminal_input(X[nw.N], nw.terminal_u(uN), nw.tol)
+        if uT is None:
+            return None
+    return NewtonResult(True, "converged", np.array(X), np.array(U), np.array(lam), float(s[3]) + float(nw.qN @ X[-1]),
+                        its, None, uT, np.maximum(mu, 0.0), W.copy())
