@@ -55,6 +55,10 @@ same NLP in stage-wise order solved by Ipopt and by FATROP:
   some forty numpy and CasADi calls around them.  Fused into one CasADi
   function per iteration (:mod:`lqempc.newton_fused`): 0.30 → 0.09 ms and
   0.54 → 0.28 ms a step (FATROP 0.31 and 0.75 ms, the same run).
+- The evaporator and van de Vusse, a bound held at every stage: the same
+  fusion for a working set of bounds (:mod:`lqempc.newton_fused_rows`, one
+  saddle-point system per stage): 1.72 → 0.56 ms and 6.17 → 3.65 ms a step
+  (FATROP 1.64 and 14.1 ms).
 
 Written here by hand, not taken from a QP solver, because none of those
 CasADi offers fitted the interior case when measured (nx = 64, N = 20 on

@@ -24,7 +24,15 @@ within ``tol``, every multiplier of the working set above ``-tol_μ`` and none
 weakly active, no other row violated, every inertia right.  Anything else is
 handed to :class:`lqempc.newton.RiccatiNewton`'s iteration-by-iteration path
 at the current point, which decides as before (a working-set change, a row
-carried back, a refusal).
+carried back, a refusal).  So does a stall: on Williams–Otto's badly scaled
+rows the explicit solves stalled at a dual residual of 1e-7 (of 1e6 at the
+start) where the stepwise path's SVD reaches 1e-9.
+
+Measured (``python analysis/bench.py --section peers``, scheme (iii), N = 20,
+the previous release side by side): the evaporator (``X₂ ≥ 25`` held at every
+stage) 1.72 → 0.56 ms a step, van de Vusse (its heat input on its bound)
+6.17 → 3.65 ms; FATROP 1.64 and 14.1 ms.  The 30 closed-loop inputs of the
+evaporator agree with the stepwise path's to 2e-13.
 """
 
 from __future__ import annotations
