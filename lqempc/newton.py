@@ -187,6 +187,7 @@ class RiccatiNewton:
         self._rows_step = None
         self._fused = None if FusedIteration.applies(self) else False
         self._fused_rows: dict = {}
+        self._rows_misses: dict = {}
         self.step = NewtonStep(prob.nx, prob.nu, N, scheme, steady_state.x, self.qN, self.rows)
 
     def terminal_u(self, uN: Optional[np.ndarray]) -> np.ndarray:
@@ -213,6 +214,17 @@ class RiccatiNewton:
                 self._fused_rows.pop(next(iter(self._fused_rows)))
             self._fused_rows[key] = FusedRows(self, W) if FusedRows.applies(self, W) else None
         return self._fused_rows[key]
+
+    def _rows_handed_over(self, W: np.ndarray) -> None:
+        """A fused start on ``W`` that gave no result: after three in a row, that working set keeps the stepwise
+        path (Williams–Otto's scheme (iii) loops handed over at every step: their rows stall the explicit
+        solves)."""
+        key = W.tobytes()
+        if len(self._rows_misses) > 64:
+            self._rows_misses.clear()
+        self._rows_misses[key] = self._rows_misses.get(key, 0) + 1
+        if self._rows_misses[key] >= 3:
+            self._fused_rows[key] = None
 
     @property
     def rows_step(self) -> NewtonStep:
@@ -259,7 +271,9 @@ class RiccatiNewton:
         elif W.any() and self.max_iter > 0 and self.fused_rows(W) is not None:  # bounds held: the same, fused
             r = rows_start(self, x0, X, U, lam, mu, uN, W)
             if isinstance(r, NewtonResult):
+                self._rows_misses.pop(W.tobytes(), None)
                 return r
+            self._rows_handed_over(W)
             if r is not None:
                 X, U, lam, mu, first = r
         for _ in range(self.max_changes + 1):
