@@ -215,6 +215,11 @@ class RiccatiNewton:
             self._fused_rows[key] = FusedRows(self, W) if FusedRows.applies(self, W) else None
         return self._fused_rows[key]
 
+    @property
+    def tol_g(self) -> float:
+        """How far a row may exceed 0 and still hold: ``tol`` relative to the steady state's size."""
+        return self.tol * max(1.0, float(np.max(np.abs(np.concatenate([self.ss.x, self.ss.u])))))
+
     def _rows_handed_over(self, W: np.ndarray) -> None:
         """A fused start on ``W`` that gave no result: after three in a row, that working set keeps the stepwise
         path (Williams–Otto's scheme (iii) loops handed over at every step: their rows stall the explicit
@@ -286,8 +291,7 @@ class RiccatiNewton:
             tol_mu = self.tol * max(1.0, float(np.abs(st.G).max()), float(np.abs(lam).max()))
             g = st.g.copy()
             g[N, 2 * self.prob.nx:] = -np.inf  # rows of the auxiliary u_N are checked apart
-            tol_g = self.tol * max(1.0, float(np.max(np.abs(np.concatenate([self.ss.x, self.ss.u])))))
-            if update_working_set(W, mu, g, tol_mu, tol_g):
+            if update_working_set(W, mu, g, tol_mu, self.tol_g):
                 mu_h = mu[:N, ng - self.prob.nh:].copy()
                 mu = np.where(W, mu, 0.0)
                 # the iterate is unchanged: its stage data stand unless a dropped row of h changes the Hessian

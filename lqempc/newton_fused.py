@@ -94,14 +94,39 @@ def _check_stage(prob, with_gradient: bool = False) -> ca.Function:
     return ca.Function("fused_check", [x, u, xn, lk, lk1], outs)
 
 
-def _rows_max(X, U, h, bounds) -> ca.MX:
-    """The largest value of the rows the working set could take (state rows from k = 1, input rows, ``h``)."""
+def row_values(X, U, h, bounds) -> ca.MX:
+    """Every row of ``g`` at every stage, flattened in the column-major order of ``(ng, N+1)``: the symbolic
+    twin of :meth:`lqempc.stage_rows.RowSet.values` (its rows that do not exist are left out by
+    :func:`existing_rows`, not set to ``-inf``)."""
     xlb, xub, ulb, uub = (ca.DM(np.asarray(b, float).reshape(-1, 1)) for b in bounds)
     N = U.shape[1]
-    Xk = X[:, 1:]
-    parts = [Xk - ca.repmat(xub, 1, N), ca.repmat(xlb, 1, N) - Xk, U - ca.repmat(uub, 1, N),
-             ca.repmat(ulb, 1, N) - U, h]
-    return ca.mmax(ca.vertcat(*[ca.vec(p) for p in parts if p.numel()]))
+    Uf = ca.horzcat(U, ca.MX.zeros(U.shape[0], 1))  # no input rows at N
+    hf = ca.horzcat(h, ca.MX.zeros(h.shape[0], 1))  # h at N: the auxiliary u_N's, checked apart
+    rep = lambda b: ca.repmat(b, 1, N + 1)
+    return ca.vec(ca.vertcat(X - rep(xub), rep(xlb) - X, Uf - rep(uub), rep(ulb) - Uf, hf))
+
+
+def existing_rows(bounds, nx: int, nu: int, N: int, ng: int) -> np.ndarray:
+    """``(N+1, ng)``: the rows the working set could take (finite state bounds from k = 1, finite input bounds
+    and ``h`` below k = N), as :meth:`lqempc.stage_rows.RowSet.values` keeps them."""
+    xlb, xub, ulb, uub = (np.asarray(b, float) for b in bounds)
+    ex = np.zeros((N + 1, ng), bool)
+    ex[1:, :nx], ex[1:, nx:2 * nx] = np.isfinite(xub), np.isfinite(xlb)
+    ex[:-1, 2 * nx:2 * nx + nu], ex[:-1, 2 * nx + nu:2 * nx + 2 * nu] = np.isfinite(uub), np.isfinite(ulb)
+    ex[:-1, 2 * nx + 2 * nu:] = True
+    return ex
+
+
+def flat(mask: np.ndarray) -> list:
+    """Indices of ``mask`` ``(N+1, ng)`` in :func:`row_values`' order."""
+    ng = mask.shape[1]
+    return [int(k * ng + j) for k, j in zip(*np.nonzero(mask))]
+
+
+def _rows_max(nw, X, U, h) -> ca.MX:
+    """The largest value of the rows the working set could take."""
+    idx = flat(existing_rows(nw.stages.bounds, nw.prob.nx, nw.prob.nu, nw.N, nw.rows.ng))
+    return ca.mmax(row_values(X, U, h, nw.stages.bounds)[idx]) if idx else ca.MX(-np.inf)
 
 
 def _blocks(n: int, width: int) -> list:
@@ -121,7 +146,7 @@ def _at_iterate(nw, x0, X, U, L) -> tuple:
     pr = ca.fmax(ca.mmax(ca.fabs(x0 - X[:, 0])), ca.mmax(ca.fabs(c)))
     d = ca.fmax(ca.mmax(ca.fabs(du)), ca.mmax(ca.fabs(qN - L[:, N])))
     fin = sum(ca.sum2(ca.sum1(a)) for a in (F, J, G, H, L))
-    return (J, G, H, c), ca.vertcat(pr, d, fin, ca.sum2(ell), _rows_max(X, U, h, nw.stages.bounds))
+    return (J, G, H, c), ca.vertcat(pr, d, fin, ca.sum2(ell), _rows_max(nw, X, U, h))
 
 
 def _step(nw, x0, X, U, data) -> tuple:
@@ -147,7 +172,7 @@ def _at_new_point(nw, x0, X1, U1, L1) -> ca.MX:
     c1, du1, ell1, h1 = _check_stage(nw.prob).map(N)(X1[:, :N], U1, X1[:, 1:], L1[:, :N], L1[:, 1:])
     pr = ca.fmax(ca.mmax(ca.fabs(x0 - X1[:, 0])), ca.mmax(ca.fabs(c1)))
     fin = ca.sum2(ca.sum1(c1)) + ca.sum2(ca.sum1(du1)) + ca.sum2(ca.sum1(L1)) + ca.sum2(ell1)
-    return ca.vertcat(pr, ca.mmax(ca.fabs(du1)), fin, ca.sum2(ell1), _rows_max(X1, U1, h1, nw.stages.bounds))
+    return ca.vertcat(pr, ca.mmax(ca.fabs(du1)), fin, ca.sum2(ell1), _rows_max(nw, X1, U1, h1))
 
 
 class FusedIteration:
@@ -214,7 +239,6 @@ def interior_start(nw, x0, X, U, lam, uN):
     at the start point).
     """
     tol = nw.tol
-    tol_g = tol * max(1.0, float(np.max(np.abs(np.concatenate([nw.ss.x, nw.ss.u])))))
     for it in range(nw.max_iter):
         try:
             X1, U1, L1, Quu, s0, s1 = nw.fused(x0, X, U, lam)
@@ -224,31 +248,37 @@ def interior_start(nw, x0, X, U, lam, uN):
             if not np.isfinite(s0[2]):
                 return None
             if s0[0] <= tol and s0[1] <= tol:
-                return _accept(nw, X, U, lam, s0, uN, 0, tol_g)
+                return _accept(nw, X, U, lam, s0, uN, 0)
         if not _pivots_pd(Quu):
             return None if it == 0 else (X, U, lam, it)
         X, U, lam = X1.copy(), U1.copy(), L1.copy()
         if not np.isfinite(s1[2]):
             return X, U, lam, it + 1
         if s1[0] <= tol and s1[1] <= tol:
-            r = _accept(nw, X, U, lam, s1, uN, it + 1, tol_g)
+            r = _accept(nw, X, U, lam, s1, uN, it + 1)
             return r if r is not None else (X, U, lam, it + 1)
     return X, U, lam, nw.max_iter
 
 
-def _accept(nw, X, U, lam, s, uN, its: int, tol_g: float) -> "Optional[object]":
+def _accept(nw, X, U, lam, s, uN, its: int) -> "Optional[object]":
     """The converged result at a point whose residuals pass, or None where a row is violated (the working
     set must change) or the auxiliary ``u_N`` fails (decided by :func:`lqempc.newton.converged`)."""
+    if s[4] > nw.tol_g or np.isnan(s[4]):
+        return None
+    N, ng = nw.N, nw.rows.ng
+    return converged_result(nw, X, U, lam, np.zeros((N + 1, ng)), np.zeros((N + 1, ng), bool), float(s[3]), its, uN)
+
+
+def converged_result(nw, X, U, lam, mu, W, cost: float, its: int, uN):
+    """The :class:`~lqempc.newton.NewtonResult` of a fused start that passed, once the auxiliary ``u_N`` with
+    ``h(x_N, u_N) <= 0`` is found (None where it is not: the stepwise path then refuses as before)."""
     from .newton import NewtonResult
 
-    if s[4] > tol_g or np.isnan(s[4]):
-        return None
     uT = None
     if nw.prob.nh:
         uT = nw.stages.terminal_input(X[nw.N], nw.terminal_u(uN), nw.tol)
         if uT is None:
             return None
-    N, ng = nw.N, nw.rows.ng
-    X, U, lam = np.array(X), np.array(U), np.array(lam)
-    return NewtonResult(True, "converged", X, U, lam, float(s[3]) + float(nw.qN @ X[-1]), its, None, uT,
-                        np.zeros((N + 1, ng)), np.zeros((N + 1, ng), bool))
+    X = np.array(X)
+    return NewtonResult(True, "converged", X, np.array(U), np.array(lam), cost + float(nw.qN @ X[-1]), its, None,
+                        uT, np.maximum(mu, 0.0), np.array(W, bool))

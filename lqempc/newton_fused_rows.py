@@ -42,7 +42,7 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
-from .newton_fused import FUSED_MAX, _check_stage, _dual_stage
+from .newton_fused import FUSED_MAX, _check_stage, _dual_stage, converged_result, existing_rows, flat, row_values
 from .problem import Scheme
 
 __all__ = ["FusedRows", "rows_start"]
@@ -55,19 +55,32 @@ SADDLE_MAX = 3
 
 def _rows_of(nw, W: np.ndarray) -> Optional[list]:
     """Per stage ``k < N``: ``[(kind, i, sign, j), ...]`` (``kind`` "u": an input bound of stage k, "x": a state
-    bound of stage k+1; ``j`` the row of ``g``), or None where a row is not a bound or a stage has too many."""
+    bound of stage k+1; ``i`` and ``sign`` its variable and coefficient in :meth:`RowSet.jacobian`; ``j`` the
+    row of ``g``), or None where a row is not a bound or a stage has too many."""
     nx, nu, N = nw.prob.nx, nw.prob.nu, nw.N
     nb = 2 * nx + 2 * nu
     if W[:, nb:].any() or W[0, :2 * nx].any() or W[N, 2 * nx:].any():
         return None
+    Gb = _bound_jacobian(nw)
+    col = np.argmax(np.abs(Gb), axis=1)
+
+    def row(kind, j):
+        return (kind, int(col[j] - (nx if kind == "u" else 0)), float(Gb[j, col[j]]), int(j))
+
     out = []
     for k in range(N):
-        rows = [("u", (j - 2 * nx) % nu, 1.0 if j < 2 * nx + nu else -1.0, j) for j in np.nonzero(W[k, 2 * nx:nb])[0] + 2 * nx]
-        rows += [("x", j % nx, 1.0 if j < nx else -1.0, j) for j in np.nonzero(W[k + 1, :2 * nx])[0]]
+        rows = [row("u", j) for j in np.nonzero(W[k, 2 * nx:nb])[0] + 2 * nx]
+        rows += [row("x", j) for j in np.nonzero(W[k + 1, :2 * nx])[0]]
         if len(rows) > nu or nu + len(rows) > SADDLE_MAX:
             return None
         out.append(rows)
     return out
+
+
+def _bound_jacobian(nw) -> np.ndarray:
+    """``∂g/∂z`` of the bounds' rows (:meth:`lqempc.stage_rows.RowSet.jacobian`), ``(2nx + 2nu, nx + nu)``."""
+    nb = 2 * nw.prob.nx + 2 * nw.prob.nu
+    return nw.rows.jacobian(np.arange(nb), np.zeros((0, nw.prob.nx + nw.prob.nu)))
 
 
 def _stage_fn(nx: int, nu: int, sig: tuple) -> ca.Function:
@@ -102,14 +115,6 @@ def _stage_fn(nx: int, nu: int, sig: tuple) -> ca.Function:
     return ca.Function("fused_rows_stage", [P, J, G, H, c, gv], [0.5 * (Pk + Pk.T), K, Kn, S])
 
 
-def _row_value(kind, i, s, X, U, k, b):
-    """The row's value ``g_j`` at stage ``k`` (its state bound at ``k + 1``) from the iterate."""
-    xlb, xub, ulb, uub = b
-    if kind == "u":
-        return U[i, k] - uub[i] if s > 0 else ulb[i] - U[i, k]
-    return X[i, k + 1] - xub[i] if s > 0 else xlb[i] - X[i, k + 1]
-
-
 class FusedRows:
     """The iteration of :class:`~lqempc.newton.RiccatiNewton` for one working set of bounds, as one function.
 
@@ -129,6 +134,7 @@ class FusedRows:
         nx, nu, ng = prob.nx, prob.nu, nw.rows.ng
         self.rows = _rows_of(nw, W)
         self.W = W.copy()
+        self._Gb = _bound_jacobian(nw)
         sym = ca.MX.sym
         x0, X, U, L, Mu = sym("x0", nx), sym("X", nx, N + 1), sym("U", nu, N), sym("L", nx, N + 1), sym("Mu", ng, N + 1)
         bounds = nw.stages.bounds
@@ -153,7 +159,7 @@ class FusedRows:
         prob, N = nw.prob, nw.N
         nx, nu, nz, m, ng = prob.nx, prob.nu, prob.nx + prob.nu, prob.nx + 1, nw.rows.ng
         F, J, G, H = st[0], st[1], st[2], st[3]
-        fns = {}
+        fns, g = {}, row_values(X, U, st[5], bounds)
         P = ca.DM(m, m)
         P[:nx, nx] = nw.qN
         P[nx, :nx] = nw.qN.reshape(1, -1)
@@ -163,7 +169,7 @@ class FusedRows:
             sig = tuple(self.rows[k])
             if sig not in fns:
                 fns[sig] = _stage_fn(nx, nu, sig)
-            gv = ca.vertcat(*[_row_value(kd, i, s, X, U, k, bounds) for kd, i, s, _ in sig]) if sig else ca.MX(0, 1)
+            gv = ca.vertcat(*[g[(k if kd == "u" else k + 1) * ng + j] for kd, _, _, j in sig]) if sig else ca.MX(0, 1)
             Ps[k], Ks[k], Kns[k], Ss[k] = fns[sig](Ps[k + 1], J[:, k * nz:(k + 1) * nz], G[:, k], H[:, k * nz:(k + 1) * nz],
                                                    F[:, k] - X[:, k + 1], gv)
         xh = ca.vertcat(x0 - X[:, 0], 1.0)
@@ -179,7 +185,7 @@ class FusedRows:
             dU.append(v)
         lam.append(ca.DM(nw.qN.reshape(-1, 1)))
         Mu1 = ca.horzcat(*[ca.vertcat(*c) for c in cols])
-        L1 = ca.horzcat(*lam) + _state_row_terms(nx, Mu1)
+        L1 = ca.horzcat(*lam) + self._row_terms(Mu1)[:nx, :]
         S = ca.vertcat(*[ca.vec(s) for s in Ss])
         return X + ca.horzcat(*dX), U + ca.horzcat(*dU), L1, Mu1, S
 
@@ -188,10 +194,12 @@ class FusedRows:
         N, nx, nu = nw.N, nw.prob.nx, nw.prob.nu
         if du is None:
             du = _dual_stage(nx, nu).map(N)(J, G, L[:, 1:], L[:, :N])
-        du = du + _stage_row_terms(nx, nu, Mu[:, :N])
-        dN = ca.DM(nw.qN.reshape(-1, 1)) - L[:, N] + _state_row_terms(nx, Mu)[:, N]
-        g = _row_values(X, U, h, bounds, nw.rows.ng)
-        iw, io = _indices(self.W, bounds, nx, nu)
+        terms = self._row_terms(Mu)
+        du = du + terms[:, :N]
+        dN = ca.DM(nw.qN.reshape(-1, 1)) - L[:, N] + terms[:nx, N]
+        g = row_values(X, U, h, bounds)
+        ex = existing_rows(bounds, nx, nu, N, nw.rows.ng)
+        iw, io = flat(self.W & ex), flat(~self.W & ex)
         pr = ca.fmax(ca.mmax(ca.fabs(x0 - X[:, 0])), ca.mmax(ca.fabs(Fx - X[:, 1:])))
         if iw:
             pr = ca.fmax(pr, ca.mmax(ca.fabs(g[iw])))
@@ -200,6 +208,10 @@ class FusedRows:
         mu_min = ca.mmin(ca.vec(Mu)[iw]) if iw else ca.MX(np.inf)
         g_max = ca.mmax(g[io]) if io else ca.MX(-np.inf)
         return ca.vertcat(pr, d, fin, ca.sum2(ell), mu_min, g_max, ca.mmax(ca.fabs(G)))
+
+    def _row_terms(self, Mu: ca.MX) -> ca.MX:
+        """``G_zᵀμ`` of the bounds at every stage, ``(nz, N+1)`` (``μ`` is zero off the working set)."""
+        return ca.mtimes(ca.DM(self._Gb.T), Mu[:self._Gb.shape[0], :])
 
     def __call__(self, x0, X, U, lam, mu) -> tuple:
         ins = [np.ascontiguousarray(a, float) for a in (x0, X, U, lam, mu)]
@@ -235,39 +247,6 @@ class FusedRows:
         return [(n, r, np.concatenate(ix)) for (n, r), ix in groups.items()]
 
 
-def _stage_row_terms(nx: int, nu: int, Mu: ca.MX) -> ca.MX:
-    """``G_zᵀμ`` of the bounds at stages ``0..N-1`` (rows of ``g`` in :class:`lqempc.stage_rows.RowSet` order)."""
-    return ca.vertcat(Mu[:nx, :] - Mu[nx:2 * nx, :], Mu[2 * nx:2 * nx + nu, :] - Mu[2 * nx + nu:2 * nx + 2 * nu, :])
-
-
-def _state_row_terms(nx: int, Mu: ca.MX) -> ca.MX:
-    """``G_xᵀμ`` of the state bounds at every stage."""
-    return Mu[:nx, :] - Mu[nx:2 * nx, :]
-
-
-def _row_values(X, U, h, bounds, ng: int) -> ca.MX:
-    """Every row's value, flattened in the column-major order of ``(ng, N+1)`` (input and ``h`` rows at N: 0)."""
-    xlb, xub, ulb, uub = (ca.DM(np.asarray(b, float).reshape(-1, 1)) for b in bounds)
-    N = U.shape[1]
-    Uf = ca.horzcat(U, ca.MX.zeros(U.shape[0], 1))  # no input rows at N (left out by _indices)
-    hf = ca.horzcat(h, ca.MX.zeros(h.shape[0], 1))
-    g = ca.vertcat(X - ca.repmat(xub, 1, N + 1), ca.repmat(xlb, 1, N + 1) - X, Uf - ca.repmat(uub, 1, N + 1),
-                   ca.repmat(ulb, 1, N + 1) - Uf, hf)
-    return ca.vec(g)
-
-
-def _indices(W: np.ndarray, bounds, nx: int, nu: int) -> tuple:
-    """Flat indices (column-major ``(ng, N+1)``) of the working set's rows and of the other rows that exist."""
-    N1, ng = W.shape
-    xlb, xub, ulb, uub = (np.asarray(b, float) for b in bounds)
-    exists = np.zeros((N1, ng), bool)
-    exists[1:, :nx], exists[1:, nx:2 * nx] = np.isfinite(xub), np.isfinite(xlb)
-    exists[:-1, 2 * nx:2 * nx + nu], exists[:-1, 2 * nx + nu:2 * nx + 2 * nu] = np.isfinite(uub), np.isfinite(ulb)
-    exists[:-1, 2 * nx + 2 * nu:] = True
-    flat = lambda M: [int(k * ng + j) for k, j in zip(*np.nonzero(M))]
-    return flat(W & exists), flat(~W & exists)
-
-
 def rows_start(nw, x0, X, U, lam, mu, uN, W):
     """The first iterations of :meth:`RiccatiNewton.solve` on a working set of bounds, each one fused call.
 
@@ -275,9 +254,7 @@ def rows_start(nw, x0, X, U, lam, mu, uN, W):
     with the iteration-by-iteration path, or None where it must decide from the start.
     """
     fr = nw.fused_rows(W)
-    tol = nw.tol
-    tol_g = tol * max(1.0, float(np.max(np.abs(np.concatenate([nw.ss.x, nw.ss.u])))))
-    last = np.inf
+    tol, last = nw.tol, np.inf
     for it in range(nw.max_iter):
         try:
             X1, U1, L1, Mu1, S, s0, s1 = fr(x0, X, U, lam, mu)
@@ -287,7 +264,7 @@ def rows_start(nw, x0, X, U, lam, mu, uN, W):
             if not np.isfinite(s0[2]):
                 return None
             if s0[0] <= tol and s0[1] <= tol:
-                r = _accept(nw, X, U, lam, mu, W, s0, uN, 0, tol_g)
+                r = _accept(nw, X, U, lam, mu, W, s0, uN, 0)
                 return r if r is not None else (X, U, lam, mu, 0)
         if not fr.stages_ok(S):
             return None if it == 0 else (X, U, lam, mu, it)
@@ -295,7 +272,7 @@ def rows_start(nw, x0, X, U, lam, mu, uN, W):
         if not np.isfinite(s1[2]):
             return X, U, lam, mu, it + 1
         if s1[0] <= tol and s1[1] <= tol:
-            r = _accept(nw, X, U, lam, mu, W, s1, uN, it + 1, tol_g)
+            r = _accept(nw, X, U, lam, mu, W, s1, uN, it + 1)
             return r if r is not None else (X, U, lam, mu, it + 1)
         res = max(s1[0], s1[1])
         if res > 0.1 * last:  # no longer converging fast: the explicit saddle solves' accuracy is spent
@@ -304,18 +281,10 @@ def rows_start(nw, x0, X, U, lam, mu, uN, W):
     return X, U, lam, mu, nw.max_iter
 
 
-def _accept(nw, X, U, lam, mu, W, s, uN, its: int, tol_g: float):
+def _accept(nw, X, U, lam, mu, W, s, uN, its: int):
     """The converged result where the working set stands (multipliers clearly positive, no other row
     violated) and the auxiliary ``u_N`` exists; else None."""
-    from .newton import NewtonResult
-
     tol_mu = nw.tol * max(1.0, float(s[6]), float(np.abs(lam).max()))
-    if not (s[4] > tol_mu and s[5] <= tol_g):  # a weak or negative multiplier, a violated row: the stepwise path
+    if not (s[4] > tol_mu and s[5] <= nw.tol_g):  # a weak or negative multiplier, a violated row: the stepwise path
         return None
-    uT = None
-    if nw.prob.nh:
-        uT = nw.stages.terminal_input(X[nw.N], nw.terminal_u(uN), nw.tol)
-        if uT is None:
-            return None
-    return NewtonResult(True, "converged", np.array(X), np.array(U), np.array(lam), float(s[3]) + float(nw.qN @ X[-1]),
-                        its, None, uT, np.maximum(mu, 0.0), W.copy())
+    return converged_result(nw, X, U, lam, mu, W, float(s[3]), its, uN)

@@ -43,3 +43,23 @@ def lq_example_closed_form():
     K = np.block([[H, E.T], [E, np.zeros((nx, nx))]])
     sol = np.linalg.solve(K, np.concatenate([-h, np.zeros(nx)]))
     return sol[:nx], sol[nx:nx + nu], sol[nx + nu:]
+
+
+@pytest.fixture
+def start_spy(monkeypatch):
+    """``start_spy(name)``: the list of what ``lqempc.newton.<name>`` (a fused start) returns from then on:
+    ``"result"``, ``"continue"`` (an iterate handed to the stepwise path) or ``"none"``."""
+    import lqempc.newton as newton_mod
+
+    def spy(name: str) -> list:
+        kinds, real = [], getattr(newton_mod, name)
+
+        def wrapped(*args):
+            r = real(*args)
+            kinds.append("result" if isinstance(r, newton_mod.NewtonResult) else "none" if r is None else "continue")
+            return r
+
+        monkeypatch.setattr(newton_mod, name, wrapped)
+        return kinds
+
+    return spy

@@ -1,47 +1,18 @@
 """The fused interior Newton iteration (lqempc.newton_fused) against the iteration-by-iteration path and Ipopt."""
 
-import pathlib
 import warnings
 
-import casadi as ca
 import numpy as np
 import pytest
 
 import lqempc as lq
-import lqempc.newton as newton_mod
-from lqempc.cli import load_factory
 from lqempc.newton import RiccatiNewton
 from lqempc.newton_fused import FusedIteration
 from lqempc.problem import Scheme
 
-tank3 = load_factory(str(pathlib.Path(__file__).parent / "data" / "hostile_models.py") + ":tank3")
-
-
-def _h_model():
-    """Two states, two inputs, a nonlinear path constraint h, inactive near the steady state."""
-    return lq.EconomicOCP(lambda x, u: ca.vertcat(0.8 * x[0] + 0.1 * x[1] * u[0], 0.9 * x[1] + 0.3 * u[1] ** 2 + 0.1 * u[1]),
-                          lambda x, u: (x[0] - 1) ** 2 + x[1] ** 2 + u[0] ** 2 + 0.5 * u[1] ** 2 - u[0] * x[0] - x[1],
-                          2, 2, x_bounds=([-5, -5], [5, 5]), u_bounds=([-5, -5], [5, 5]),
-                          constraints=lambda x, u: ca.vertcat(x[0] ** 2 + u[1] - 4, x[1] * u[0] - 3))
-
+from test_newton import _h_model, tank3  # the same models as the stepwise path's tests
 
 MODELS = {"cstr": lq.models.cstr, "chain8": lambda: lq.models.cstr_chain(4), "h": _h_model, "tank3": tank3}
-
-
-class Spy:
-    """Counts what :func:`interior_start` returned: a result, an iterate to continue from, or None."""
-
-    def __init__(self, monkeypatch):
-        self.kinds = []
-        real = newton_mod.interior_start
-
-        def spy(*args):
-            r = real(*args)
-            self.kinds.append("result" if isinstance(r, newton_mod.NewtonResult) else
-                              "none" if r is None else "continue")
-            return r
-
-        monkeypatch.setattr(newton_mod, "interior_start", spy)
 
 
 def _pair(prob, N, scheme, ss):
@@ -63,14 +34,14 @@ def _same(a, b):
 
 @pytest.mark.parametrize("model", list(MODELS))
 @pytest.mark.parametrize("scheme", [Scheme.FREE, Scheme.LINEAR_PENALTY])
-def test_fused_iteration_equals_the_stepwise_path(model, scheme, monkeypatch):
+def test_fused_iteration_equals_the_stepwise_path(model, scheme, start_spy):
     """From cold starts (the steady state) and from perturbed solutions (warm starts of one step), the
     fused first iteration gives the stepwise path's result: same status, iterations and point."""
     prob = MODELS[model]()
     ss = lq.solve_steady_state(prob)
     N = 12
     fused, plain = _pair(prob, N, scheme, ss)
-    spy = Spy(monkeypatch)
+    kinds = start_spy("interior_start")
     rng = np.random.default_rng(3)
     span = np.maximum(np.abs(ss.x), 0.1)
     for trial in range(4):
@@ -84,8 +55,8 @@ def test_fused_iteration_equals_the_stepwise_path(model, scheme, monkeypatch):
         a, b = fused.solve(x0, X, U, lam), plain.solve(x0, X, U, lam)
         _same(a, b)
         assert a.success, a.status
-    assert spy.kinds.count("result") + spy.kinds.count("continue") == 4  # the fused path was taken every time
-    assert "result" in spy.kinds
+    assert kinds.count("result") + kinds.count("continue") == 4  # the fused path was taken every time
+    assert "result" in kinds
 
 
 @pytest.mark.parametrize("model", ["cstr", "chain8"])
@@ -107,7 +78,7 @@ def test_fused_solutions_are_ipopts(model):
         x = np.asarray(prob.f(x, a.u[0]), float).ravel()
 
 
-def test_fused_start_hands_over_where_a_bound_becomes_active(monkeypatch):
+def test_fused_start_hands_over_where_a_bound_becomes_active(start_spy):
     """An input bound near the steady state: the step's point violates it, so the fused iteration hands
     its iterate to the stepwise path, which takes the bound into the working set (as without fusion)."""
     base = lq.models.cstr()
@@ -117,26 +88,26 @@ def test_fused_start_hands_over_where_a_bound_becomes_active(monkeypatch):
     ss = lq.solve_steady_state(prob)
     N = 10
     fused, plain = _pair(prob, N, Scheme.LINEAR_PENALTY, ss)
-    spy = Spy(monkeypatch)
+    kinds = start_spy("interior_start")
     x0 = np.array([0.05, 0.95])
     X, U = np.tile(ss.x, (N + 1, 1)), np.tile(ss.u, (N, 1))
     a, b = fused.solve(x0, X, U, None), plain.solve(x0, X, U, None)
     _same(a, b)
     assert a.success and a.active.any()
-    assert spy.kinds == ["continue"]
+    assert kinds == ["continue"]
     ipopt = lq.OCPSolver(prob, N, "iii", steady_state=ss, method="ipopt").solve(x0)
     np.testing.assert_allclose(a.U, ipopt.u, atol=1e-7)
 
 
-def test_fused_start_declines_as_the_stepwise_path_does(monkeypatch):
+def test_fused_start_declines_as_the_stepwise_path_does(start_spy):
     """An indefinite reduced Hessian and an iteration budget of 0: the same refusals with fusion."""
     prob = lq.models.indefinite_storage()
     ss = lq.solve_steady_state(prob)
     fused, plain = _pair(prob, 4, Scheme.FREE, ss)
-    spy = Spy(monkeypatch)
+    kinds = start_spy("interior_start")
     args = (ss.x + 0.1, np.tile(ss.x, (5, 1)), np.tile(ss.u, (4, 1)), None)
     _same(fused.solve(*args), plain.solve(*args))
-    assert fused.solve(*args).status == "reduced Hessian not positive definite" and "none" in spy.kinds
+    assert fused.solve(*args).status == "reduced Hessian not positive definite" and "none" in kinds
     cstr = lq.models.cstr()
     ss = lq.solve_steady_state(cstr)
     nw = RiccatiNewton(cstr, 10, Scheme.LINEAR_PENALTY, ss, max_iter=0)

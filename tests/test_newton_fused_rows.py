@@ -5,24 +5,9 @@ import numpy as np
 import pytest
 
 import lqempc as lq
-import lqempc.newton as newton_mod
 from lqempc.euler_lagrange import euler_lagrange_residuals, max_residual
 from lqempc.newton import RiccatiNewton
 from lqempc.problem import Scheme
-
-
-class Spy:
-    def __init__(self, monkeypatch):
-        self.kinds = []
-        real = newton_mod.rows_start
-
-        def spy(*args):
-            r = real(*args)
-            self.kinds.append("result" if isinstance(r, newton_mod.NewtonResult) else
-                              "none" if r is None else "continue")
-            return r
-
-        monkeypatch.setattr(newton_mod, "rows_start", spy)
 
 
 def _pair(prob, N, scheme, ss):
@@ -49,7 +34,7 @@ def _close(a, b, loose=False):
 
 @pytest.mark.parametrize("model, loose", [("evaporator", False), ("van_de_vusse", False), ("bound_active", False)])
 @pytest.mark.parametrize("scheme", [Scheme.FREE, Scheme.LINEAR_PENALTY])
-def test_fused_rows_equal_the_stepwise_path(model, loose, scheme, monkeypatch):
+def test_fused_rows_equal_the_stepwise_path(model, loose, scheme, start_spy):
     """A state bound at every stage (evaporator), an input bound (van de Vusse, bound_active): from the
     steady state and from a nearby solution, the fused path gives the stepwise path's point and
     multipliers, and the KKT residuals vanish."""
@@ -57,7 +42,7 @@ def test_fused_rows_equal_the_stepwise_path(model, loose, scheme, monkeypatch):
     ss = lq.solve_steady_state(prob)
     N = 8
     fused, plain = _pair(prob, N, scheme, ss)
-    spy = Spy(monkeypatch)
+    kinds = start_spy("rows_start")
     lqa = lq.linearize(prob, ss)
     rng = np.random.default_rng(5)
     for trial in range(3):
@@ -79,7 +64,7 @@ def test_fused_rows_equal_the_stepwise_path(model, loose, scheme, monkeypatch):
                              scheme=scheme)
         res = euler_lagrange_residuals(prob, sol, scheme.value, x0, x_bar=ss.x, lam_bar=ss.lam)
         assert max_residual(res) < 1e-7 * max(1.0, np.abs(a.lam).max(), np.abs(a.mu).max())
-    assert len(spy.kinds) >= 3  # the fused path was entered every time (a result, or the hand-over)
+    assert len(kinds) >= 3  # the fused path was entered every time (a result, or the hand-over)
 
 
 def test_fused_rows_leave_large_saddle_systems_to_the_stepwise_path():
@@ -93,26 +78,26 @@ def test_fused_rows_leave_large_saddle_systems_to_the_stepwise_path():
     assert sol.success
 
 
-def test_fused_rows_refuse_an_indefinite_face_as_the_stepwise_path_does(monkeypatch):
+def test_fused_rows_refuse_an_indefinite_face_as_the_stepwise_path_does(start_spy):
     """active_indefinite's ℓ is concave in u_2: with only u_1's bound held the reduced Hessian on that face
     is indefinite (the saddle matrices' inertia is wrong), and both paths refuse."""
     prob = lq.models.active_indefinite()
     ss = lq.solve_steady_state(prob)
     N = 5
     fused, plain = _pair(prob, N, Scheme.LINEAR_PENALTY, ss)
-    spy = Spy(monkeypatch)
+    kinds = start_spy("rows_start")
     W = np.zeros((N + 1, prob.ng), bool)
     W[:N, prob.g_names().index("u[0] >= lb")] = True
     args = (ss.x + 0.1, np.tile(ss.x, (N + 1, 1)), np.tile(ss.u, (N, 1)), None)
     a, b = fused.solve(*args, active=W), plain.solve(*args, active=W)
     assert not a.success and (a.status, a.iterations) == (b.status, b.iterations)
-    assert a.status == "reduced Hessian not positive definite" and spy.kinds == ["none"]
+    assert a.status == "reduced Hessian not positive definite" and kinds == ["none"]
 
 
-def test_the_evaporator_closed_loop_through_fused_rows_is_the_stepwise_one(monkeypatch):
+def test_the_evaporator_closed_loop_through_fused_rows_is_the_stepwise_one(start_spy):
     """30 warm-started steps of scheme (iii), N = 20, with and without the fused rows: the same inputs, and
     the warm steps accepted by the fused path itself."""
-    spy = Spy(monkeypatch)
+    kinds = start_spy("rows_start")
     prob = lq.models.evaporator()
     ss = lq.solve_steady_state(prob, n_starts=2)
     sc = lq.linearize(prob, ss).scaling
@@ -131,4 +116,4 @@ def test_the_evaporator_closed_loop_through_fused_rows_is_the_stepwise_one(monke
             x = np.asarray(prob.f(x, sol.u[0]), float).ravel()
         runs.append(np.array(us))
     np.testing.assert_allclose(runs[0], runs[1], rtol=1e-9, atol=1e-9 * np.abs(runs[1]).max())
-    assert spy.kinds.count("result") >= 25, spy.kinds
+    assert kinds.count("result") >= 25, kinds
