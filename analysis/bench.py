@@ -457,7 +457,8 @@ def bench_peers(repeats: int, N: int = 20, steps: int = 30, rows: str = "") -> N
     """Closed-loop steps of scheme (iii) side by side: lqempc, plain Ipopt and FATROP on the same NLP."""
     print(f"\nPeers: scheme (iii), N = {N}, warm-started closed loops of {steps} steps, median step time")
     print(f"{'model':>36} {'lqempc [ms]':>12} {'Ipopt [ms]':>11} {'FATROP [ms]':>12} {'vs Ipopt':>9} "
-          f"{'vs FATROP':>10} {'max|Δu|/range':>14} {'Δcost rel':>10} {'Δclosed loop':>14} {'lqempc paths':>24}")
+          f"{'vs FATROP':>10} {'means l/I/F [ms]':>18} {'max|Δu|/range':>14} {'Δcost rel':>10} {'Δclosed loop':>14} "
+          f"{'lqempc paths':>24}")
     for label, make, _ in _peer_rows():
         if rows not in label:
             continue
@@ -485,7 +486,7 @@ def bench_peers(repeats: int, N: int = 20, steps: int = 30, rows: str = "") -> N
                     x = np.asarray(prob.f(x, u), float).ravel()
                 med = statistics.median(ts)
                 if best is None or med < best[0]:
-                    best = (med, np.array(us), np.array(cs), paths, realised)
+                    best = (med, np.array(us), np.array(cs), paths, realised, statistics.mean(ts))
             runs[name] = best
         ti, tf, tl = runs["ipopt"][0], runs["fatrop"][0], runs["lqempc"][0]
         du = float(np.max(np.abs(runs["lqempc"][1] - runs["ipopt"][1]) / sc.u))
@@ -494,8 +495,9 @@ def bench_peers(repeats: int, N: int = 20, steps: int = 30, rows: str = "") -> N
         # the closed loops' own economic cost over the steps applied: where the OCPs end at different local
         # minima (the evaporator), which closed loop earns more
         dr = (runs["lqempc"][4] - runs["ipopt"][4]) / max(1.0, abs(runs["ipopt"][4]))
+        means = "/".join(f"{1e3 * runs[n][5]:.2f}" for n in ("lqempc", "ipopt", "fatrop"))
         print(f"{label:>36} {1e3 * tl:>12.2f} {1e3 * ti:>11.2f} {1e3 * tf:>12.2f} {ti / tl:>9.1f} {tf / tl:>10.2f} "
-              f"{du:>14.1e} {dc:>10.1e} {dr:>+14.1e} {paths:>24}", flush=True)
+              f"{means:>18} {du:>14.1e} {dc:>10.1e} {dr:>+14.1e} {paths:>24}", flush=True)
 
 
 def bench_warm(repeats: int, steps: int = 40) -> None:

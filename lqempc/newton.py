@@ -40,7 +40,10 @@ same NLP in stage-wise order solved by Ipopt and by FATROP:
   bound, the jacket's ``h``, ``T ≤ T_max`` next): carried back, Ipopt's
   solutions are polished to certified KKT points; its warm starts still
   decline (a full Newton step from the shifted guess leaves the inputs' range
-  by orders of magnitude), and Ipopt solves those steps.
+  by orders of magnitude), and Ipopt solves those steps.  Its closed loop
+  settles into a period-2 cycle, whose states :class:`lqempc.OCPSolver`
+  recognises (:mod:`lqempc.recall`): 24 of its 30 steps are then certified in
+  zero iterations, 0.61 ms a step (median; mean 5.2 ms) against FATROP's 13.3.
 - The evaporator: Newton–Riccati and Ipopt end at different local minima
   (Δu 0.3 of the range); the closed loop of Newton–Riccati's earns 1 % more
   over 30 steps (the bench's "Δclosed loop").  With ``X₂ ≥ 25`` held at

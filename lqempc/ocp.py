@@ -19,6 +19,7 @@ from .exceptions import ModelError
 from .nlp import OCPNLP
 from .options import OCPOptions
 from .problem import EconomicOCP, as_scheme, check_horizon, check_state
+from .recall import SolutionRecall
 from .solution import Attempt, OCPSolution, shift_solution
 from .status import Status
 from .steady_state import SteadyState, default_steady_state
@@ -102,7 +103,11 @@ class OCPSolver:
     structure-exploiting interior-point method, on the plain OCP, then
     Ipopt; it is not in the default chain because it can loop for ever
     where the model is undefined (:mod:`lqempc.fatrop`).
-    ``method="ipopt"`` uses Ipopt only.  A backend that raises (an
+    ``method="ipopt"`` uses Ipopt only.  Given a warm start, a solve from a
+    state this solver met before in the same closed loop (a periodic loop, a
+    loop at its fixed point) starts from that state's solution instead
+    (:mod:`lqempc.recall`, ``OCPOptions(recall=0)`` switches it off); a cold
+    solve forgets them.  A backend that raises (an
     integrator failing outside its domain, say) is recorded with the
     exception and the next one takes over; so is a non-finite result.
 
@@ -143,6 +148,7 @@ class OCPSolver:
         self.nlp = OCPNLP(prob, self.N, self.scheme, terminal if terminal is not None else ss)
         self.backends, self.notes = build_chain(self.nlp, self.options, ss, terminal)
         self.cold_retry = ColdRetry(enabled=terminal is None)
+        self.recall = SolutionRecall(prob, self.options.recall)
 
     @property
     def method(self) -> str:
@@ -171,6 +177,10 @@ class OCPSolver:
             Raise :class:`SolverError` instead of returning ``success=False``.
         """
         x0 = check_state(self.prob, x0)
+        if warm_start is None:
+            self.recall.clear()  # a cold solve starts a new loop: it must not depend on earlier ones
+        elif isinstance(warm_start, OCPSolution):
+            warm_start = self.recall.revisited(x0) or warm_start  # the same x̂ seen before: its solution
         guess = guess_from(self.nlp, x0, warm_start)
         attempts, last, total = [], None, 0.0
         for backend in self.backends:
@@ -191,6 +201,7 @@ class OCPSolver:
                 if not isinstance(backend, NewtonBackend):
                     sol, dt = polish(self.backends, self.layout, x0, sol)
                     total += dt
+                self.recall.add(x0, sol)
                 return finished(sol, self.notes, attempts, total)
             attempts.append(att)
             last = sol if sol is not None else last

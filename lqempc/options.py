@@ -84,6 +84,10 @@ class OCPOptions(_Options):
         lqempc's defaults.
     storage : QuadraticStorage, optional
         Storage of the SQP's rotation (default: the one computed for the model).
+    recall : int
+        Solutions a closed loop keeps with their states (:mod:`lqempc.recall`):
+        a warm-started solve from a state met again starts from its solution.
+        0 switches this off.
 
     Examples
     --------
@@ -99,12 +103,16 @@ class OCPOptions(_Options):
     sqp: Mapping[str, Any] = field(default_factory=dict)
     fatrop: Mapping[str, Any] = field(default_factory=dict)
     storage: Optional[Any] = None
+    recall: int = 4
 
     def __post_init__(self) -> None:
         if self.method not in OCP_METHODS:
             raise ModelError(f"unknown method {self.method!r}: expected one of {OCP_METHODS}")
         if not isinstance(self.newton, (bool, np.bool_)):
             raise ModelError(f"newton must be True or False, got {self.newton!r}")
+        if isinstance(self.recall, (bool, np.bool_)) or not isinstance(self.recall, (int, np.integer)) \
+                or self.recall < 0:
+            raise ModelError(f"recall must be a non-negative integer, got {self.recall!r}")
         self._freeze_dicts("ipopt", "sqp", "fatrop")
 
 

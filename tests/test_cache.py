@@ -27,6 +27,7 @@ OCP_CHANGES = {
     "sqp": dict(sqp={"max_iter": 7}),
     "fatrop": dict(fatrop={"max_iter": 7}),
     "storage": "storage",
+    "recall": dict(recall=0),
 }
 
 

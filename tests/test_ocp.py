@@ -126,7 +126,7 @@ def test_sqp_and_ipopt_give_the_same_solution(cstr, cstr_ss, scheme, x0):
 
 
 def test_shifted_warm_start_with_duals(cstr, cstr_ss):
-    s = lq.OCPSolver(cstr, 20, "iii", steady_state=cstr_ss)
+    s = lq.OCPSolver(cstr, 20, "iii", steady_state=cstr_ss, options=lq.OCPOptions(recall=0))  # the shift itself
     a = s.solve([0.2, 0.8])
     x1 = a.x[1]
     cold = s.solve(x1)
@@ -240,7 +240,7 @@ def test_newton_retries_from_the_steady_state_when_the_warm_start_declines():
     ss = lq.solve_steady_state(prob, n_starts=2)
     sc = lq.linearize(prob, ss).scaling
     x = np.clip(ss.x + 0.05 * sc.x * np.where(np.arange(prob.nx) % 2, -1.0, 1.0), prob.x_lb, prob.x_ub)
-    solver = lq.OCPSolver(prob, 20, "iii", steady_state=ss)
+    solver = lq.OCPSolver(prob, 20, "iii", steady_state=ss, options=lq.OCPOptions(recall=0))  # x solved twice
     sol = solver.solve(x)
     retried = 0
     for _ in range(3):
