@@ -12,13 +12,15 @@ over), never the caller's.
   result is used only when it satisfies every inequality.
 - :class:`SQPBackend` — CasADi's ``sqpmethod`` with ``qrqp`` on the
   storage-rotated OCP, exact Hessian, built on first need.
-- :class:`IpoptBackend` — Ipopt on the plain NLP, the last resort.
+- :class:`IpoptBackend` — Ipopt on the plain NLP, the last resort; a run that
+  reports infeasibility or fails is decided by a second run with the other
+  barrier update.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional
 
 import casadi as ca
@@ -150,10 +152,28 @@ class SQPBackend:
 
 
 class IpoptBackend:
-    """Ipopt on the plain (unrotated) NLP, expanded to SX; built on first need."""
+    """Ipopt on the plain (unrotated) NLP, expanded to SX; built on first need.
+
+    Notes
+    -----
+    Ipopt's "infeasible" is local: its restoration phase met a point of
+    locally minimal constraint violation.  Where a run ends that way, its
+    restoration or step computation fails, or it runs out of iterations, a
+    second run from the same start with the other barrier update
+    (``mu_strategy`` monotone for adaptive and back) decides; only if it
+    fails too is the first run's status reported.  A Haldane chemostat
+    (Henson & Seborg's parameters, the dilution rate at most 0.36 1/h,
+    scheme (ii), N = 10): from ``x̂ = (3.0, 0.05)`` the adaptive run
+    reported infeasible, the monotone one solved it (cost -3.7695); from
+    ``(4.0, 0.05)`` (the cost integrated over each interval) the adaptive
+    run spent its 500 iterations, the monotone one solved it in 131.
+    """
 
     name = "ipopt"
     usable = True
+    #: Ipopt outcomes that say nothing certain about the NLP, decided by a second run
+    SECOND_OPINION = ("Infeasible_Problem_Detected", "Restoration_Failed", "Error_In_Step_Computation",
+                      "Maximum_Iterations_Exceeded")
 
     def __init__(self, nlp: OCPNLP, options: "dict | None" = None):
         self.nlp = nlp
@@ -164,24 +184,47 @@ class IpoptBackend:
             opts["perturb_always_cd"] = "yes"
         opts.update(options or {})
         self.options = opts
-        self._solver = None
+        self._solvers: dict = {}
+
+    def _solver(self, second: bool = False):
+        """The Ipopt of the NLP; ``second``: with the other barrier update (built on first need)."""
+        if second not in self._solvers:
+            nlp, opts = self.nlp, dict(self.options)
+            if second:
+                opts["mu_strategy"] = "adaptive" if opts.get("mu_strategy") == "monotone" else "monotone"
+            name = f"ocp_{nlp.scheme.value}_{nlp.N}" + ("_second" if second else "")
+            self._solvers[second] = ca.nlpsol(name, "ipopt", nlp.nlp(None), {
+                "ipopt": opts, "print_time": False, "error_on_fail": False, "expand": True})
+        return self._solvers[second]
 
     def build(self) -> None:
-        if self._solver is None:
-            nlp = self.nlp
-            opts = {"ipopt": self.options, "print_time": False, "error_on_fail": False, "expand": True}
-            self._solver = ca.nlpsol(f"ocp_{nlp.scheme.value}_{nlp.N}", "ipopt", nlp.nlp(None), opts)
+        self._solver()
 
     def solve(self, x0: np.ndarray, guess: Guess) -> tuple[Optional[OCPSolution], Attempt]:
-        self.build()
-        nlp = self.nlp
+        sol, att, first = self._run(x0, guess, False)
+        if sol.success or first not in self.SECOND_OPINION:
+            return sol, att
+        again, att2, _ = self._run(x0, guess, True)
+        mu = "monotone" if self.options.get("mu_strategy") != "monotone" else "adaptive"
+        if again.success:
+            msg = f"{again.message} (mu_strategy {mu}; the first run: {first})"
+            return replace(again, message=msg, solve_time=att.time + att2.time), \
+                Attempt(self.name, again.status, "", att.time + att2.time)
+        again_text = f"again with mu_strategy {mu}: {att2.reason}"
+        reason = f"{first}; {again_text}"
+        return replace(sol, solve_time=att.time + att2.time, message=f"{sol.message}; {again_text}"), \
+            Attempt(self.name, sol.status, reason, att.time + att2.time)
+
+    def _run(self, x0: np.ndarray, guess: Guess, second: bool):
+        nlp, S = self.nlp, self._solver(second)
         t0 = time.perf_counter()
         try:
             with quiet():
-                res = self._solver(**dict(nlp.args(x0), x0=guess.w))
+                res = S(**dict(nlp.args(x0), x0=guess.w))
         finally:
             dt = time.perf_counter() - t0
-        st = self._solver.stats()
-        status = ipopt_status(st.get("return_status", ""), bool(st.get("success", False)))
+        st = S.stats()
+        text = str(st.get("return_status", ""))
+        status = ipopt_status(text, bool(st.get("success", False)))
         sol = nlp.solution(res, st, dt, self.name, None, status)
-        return sol, Attempt(self.name, sol.status, "" if sol.success else str(st.get("return_status")), dt)
+        return sol, Attempt(self.name, sol.status, "" if sol.success else text, dt), text

@@ -258,3 +258,68 @@ def test_newton_retries_from_the_steady_state_when_the_warm_start_declines():
         assert warm.solver == "newton-riccati" and not warm.attempts
         np.testing.assert_allclose((warm.u - ref.u) / sc.u, 0, atol=1e-5)
     assert retried >= 1
+
+
+def _haldane_chemostat(D_max: float, integrated_cost: bool):
+    """Henson & Seborg's bioreactor (μ_m = 0.53 1/h, K_m = 0.12, K_1 = 0.4545, Y = 0.4, S_f = 4 g/l) with the
+    dilution rate D ∈ [0, D_max], sampled at 0.5 h (RK4, 2 steps); cost: pumping minus productivity, integrated
+    over each interval or taken at its start."""
+    import casadi as ca
+
+    def ode(x, u):
+        mu = 0.53 * x[1] / (0.12 + x[1] + 0.4545 * x[1] ** 2)
+        return ca.vertcat((mu - u[0]) * x[0], u[0] * (4.0 - x[1]) - mu * x[0] / 0.4)
+
+    def cost(x, u):
+        return -u[0] * x[0] + 0.5 * u[0] ** 2
+
+    box = dict(x_bounds=([0.0, 0.0], [5.0, 5.0]), u_bounds=([0.0], [D_max]), name="haldane-chemostat")
+    if integrated_cost:
+        return lq.EconomicOCP.from_ode(ode, cost, 2, 1, 0.5, steps=2, **box)
+
+    def f(x, u):  # RK4, two steps of 0.25 h, written out
+        for _ in range(2):
+            k1 = ode(x, u); k2 = ode(x + 0.125 * k1, u); k3 = ode(x + 0.125 * k2, u); k4 = ode(x + 0.25 * k3, u)
+            x = x + 0.25 / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return x
+
+    return lq.EconomicOCP(f, lambda x, u: 0.5 * cost(x, u), 2, 1, **box)
+
+
+def _own_ocp_cost(prob, x0, N: int) -> float:
+    """Scheme (ii) written independently (MX, states then inputs, Ipopt's defaults but its tolerance)."""
+    import casadi as ca
+
+    X, U = ca.MX.sym("X", prob.nx, N + 1), ca.MX.sym("U", prob.nu, N)
+    J = sum(prob.ell(X[:, k], U[:, k]) for k in range(N))
+    g = ca.vertcat(X[:, 0] - x0, *[prob.f(X[:, k], U[:, k]) - X[:, k + 1] for k in range(N)])
+    S = ca.nlpsol("own", "ipopt", {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "f": J, "g": g},
+                  {"ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-12})
+    lbx = np.r_[np.tile(prob.x_lb, N + 1), np.tile(prob.u_lb, N)]
+    ubx = np.r_[np.tile(prob.x_ub, N + 1), np.tile(prob.u_ub, N)]
+    w0 = np.r_[np.tile([1.5, 0.35], N + 1), np.full(N, 0.5 * prob.u_ub[0])]
+    r = S(x0=w0, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+    assert S.stats()["success"]
+    return float(r["f"])
+
+
+@pytest.mark.parametrize("integrated, x0, first", [(False, [3.0, 0.05], "Infeasible_Problem_Detected"),
+                                                   (True, [4.0, 0.05], "Maximum_Iterations_Exceeded")])
+def test_an_ipopt_failure_is_decided_by_a_second_run(integrated, x0, first):
+    """The chemostat's scheme (ii) is feasible from these states (D = 0 keeps every state in its box), yet
+    Ipopt with adaptive μ reported "infeasible" from one and ran out of iterations from the other.  The second
+    run with monotone μ solves both, to KKT points; the first as good as an independently written NLP's."""
+    prob = _haldane_chemostat(0.36, integrated)
+    ss = lq.solve_steady_state(prob)
+    x0 = np.array(x0)
+    sol = lq.OCPSolver(prob, 10, "ii", steady_state=ss).solve(x0)
+    assert sol.success, sol.message
+    assert all(a.solver != "ipopt" for a in sol.attempts)  # Ipopt gave the result, not a recorded failure
+    assert f"the first run: {first}" in sol.message and "mu_strategy monotone" in sol.message
+    res = euler_lagrange_residuals(prob, sol, "ii", x0)
+    assert relative_residual(res, sol) < KKT_TOL, {k: float(np.abs(v).max()) for k, v in res.items()}
+    np.testing.assert_allclose(sol.x[0], x0)
+    assert np.all(sol.u >= -1e-9) and np.all(sol.u <= 0.36 + 1e-9) and np.all(sol.x >= -1e-9)
+    if not integrated:
+        own = _own_ocp_cost(prob, x0, 10)  # its bounds relaxed by 1e-8 (Ipopt's default): it may gain ~1e-8
+        assert sol.cost <= own + 1e-6 * abs(own)
