@@ -95,7 +95,9 @@ class OCPSolver:
        turnpike, and exact-Hessian SQP converges in two or three iterations
        from a shifted guess.  Skipped when no storage convexifies, and when
        :math:`x_N = \bar x` leaves more equations than unknowns.
-    3. **Ipopt** (:class:`lqempc.backends.IpoptBackend`), the last resort.
+    3. **Ipopt** (:class:`lqempc.backends.IpoptBackend`), the last resort; a
+       run that reports infeasibility, fails or runs out of iterations is
+       decided by a second run with the other barrier update.
 
     A solution of 2–3 is polished by Newton–Riccati steps on its active set
     (exact to round-off where it applies).  ``method="fatrop"`` uses
