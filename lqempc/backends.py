@@ -158,15 +158,20 @@ class IpoptBackend:
     -----
     Ipopt's "infeasible" is local: its restoration phase met a point of
     locally minimal constraint violation.  Where a run ends that way, its
-    restoration or step computation fails, or it runs out of iterations, a
-    second run from the same start with the other barrier update
-    (``mu_strategy`` monotone for adaptive and back) decides; only if it
-    fails too is the first run's status reported.  A Haldane chemostat
+    restoration or step computation fails, or it runs out of iterations,
+    Ipopt runs again with the other barrier update (``mu_strategy`` monotone
+    for adaptive and back), from the same start and then from the model
+    simulated with the steady input (:meth:`lqempc.nlp.OCPNLP.simulated_guess`);
+    only if both fail is the first run's status reported.  A Haldane chemostat
     (Henson & Seborg's parameters, the dilution rate at most 0.36 1/h,
     scheme (ii), N = 10): from ``x̂ = (3.0, 0.05)`` the adaptive run
     reported infeasible, the monotone one solved it (cost -3.7695); from
     ``(4.0, 0.05)`` (the cost integrated over each interval) the adaptive
-    run spent its 500 iterations, the monotone one solved it in 131.
+    run spent its 500 iterations, the monotone one solved it in 131.  With
+    a one-hour sample and ``ℓ = -D X`` (scheme (iii), x̂ = (3.685, 0.0352)):
+    adaptive ran out of iterations from the steady-state guess, monotone
+    reported infeasible from it and solved from the simulated start
+    (cost -11.355).
     """
 
     name = "ipopt"
@@ -204,16 +209,20 @@ class IpoptBackend:
         sol, att, first = self._run(x0, guess, False)
         if sol.success or first not in self.SECOND_OPINION:
             return sol, att
-        again, att2, _ = self._run(x0, guess, True)
         mu = "monotone" if self.options.get("mu_strategy") != "monotone" else "adaptive"
-        if again.success:
-            msg = f"{again.message} (mu_strategy {mu}; the first run: {first})"
-            return replace(again, message=msg, solve_time=att.time + att2.time), \
-                Attempt(self.name, again.status, "", att.time + att2.time)
-        again_text = f"again with mu_strategy {mu}: {att2.reason}"
-        reason = f"{first}; {again_text}"
-        return replace(sol, solve_time=att.time + att2.time, message=f"{sol.message}; {again_text}"), \
-            Attempt(self.name, sol.status, reason, att.time + att2.time)
+        spent, tried = att.time, []
+        simulated = self.nlp.simulated_guess(x0)
+        for start, w in (("the same start", guess.w), ("the simulated start", simulated)):
+            if w is None:
+                continue
+            again, att2, text = self._run(x0, Guess(w), True)
+            spent += att2.time
+            if again.success:
+                msg = f"{again.message} (mu_strategy {mu} from {start}; the first run: {first})"
+                return replace(again, message=msg, solve_time=spent), Attempt(self.name, again.status, "", spent)
+            tried.append(f"{text} from {start}")
+        reason = f"{first}; with mu_strategy {mu}: " + ", ".join(tried)
+        return replace(sol, solve_time=spent), Attempt(self.name, sol.status, reason, spent)
 
     def _run(self, x0: np.ndarray, guess: Guess, second: bool):
         nlp, S = self.nlp, self._solver(second)

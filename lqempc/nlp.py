@@ -78,6 +78,20 @@ class OCPNLP:
         X[0] = x0
         return self.layout.pack(X, np.tile(ss.u, (N, 1)), ss.u)
 
+    def simulated_guess(self, x0: np.ndarray) -> Optional[np.ndarray]:
+        """The model simulated from ``x̂`` with the steady input, each state clipped to its box (no gaps but
+        where it was clipped), or None where the model fails along the way."""
+        ss, N, prob = self.ss, self.N, self.prob
+        X = [np.asarray(x0, float).reshape(-1)]
+        with np.errstate(all="ignore"):
+            try:
+                for _ in range(N):
+                    X.append(np.clip(np.asarray(prob.f(X[-1], ss.u), float).reshape(-1), prob.x_lb, prob.x_ub))
+            except RuntimeError:
+                return None
+        X = np.array(X)
+        return self.layout.pack(X, np.tile(ss.u, (N, 1)), ss.u) if np.all(np.isfinite(X)) else None
+
     def solution(self, res: dict, stats: dict, dt: float, solver: str, P: Optional[np.ndarray],
                  status: Status) -> OCPSolution:
         """An :class:`OCPSolution` from a CasADi result (``P``: the rotation it was solved with)."""

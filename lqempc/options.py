@@ -87,7 +87,7 @@ class OCPOptions(_Options):
     recall : int
         Solutions a closed loop keeps with their states (:mod:`lqempc.recall`):
         a warm-started solve from a state met again starts from its solution.
-        0 switches this off.
+        0 switches this off; at most 1000.
 
     Examples
     --------
@@ -111,8 +111,8 @@ class OCPOptions(_Options):
         if not isinstance(self.newton, (bool, np.bool_)):
             raise ModelError(f"newton must be True or False, got {self.newton!r}")
         if isinstance(self.recall, (bool, np.bool_)) or not isinstance(self.recall, (int, np.integer)) \
-                or self.recall < 0:
-            raise ModelError(f"recall must be a non-negative integer, got {self.recall!r}")
+                or not 0 <= self.recall <= 1000:
+            raise ModelError(f"recall must be an integer from 0 to 1000, got {self.recall!r}")
         self._freeze_dicts("ipopt", "sqp", "fatrop")
 
 

@@ -34,6 +34,7 @@ set the shift predicts.
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import replace
 from typing import Optional
 
 import numpy as np
@@ -62,13 +63,14 @@ class SolutionRecall:
 
     Examples
     --------
+    >>> import numpy as np
     >>> import lqempc as lq
     >>> from lqempc.recall import SolutionRecall
     >>> prob = lq.models.cstr()
     >>> memo = SolutionRecall(prob)
     >>> sol = lq.solve_ocp(prob, [0.3, 0.6], 10, "iii")
     >>> memo.add([0.3, 0.6], sol)
-    >>> memo.revisited([0.3, 0.6]) is sol, memo.revisited([0.3, 0.6 + 1e-6])
+    >>> bool(np.array_equal(memo.revisited([0.3, 0.6]).u, sol.u)), memo.revisited([0.3, 0.6 + 1e-6])
     (True, None)
     """
 
@@ -82,11 +84,14 @@ class SolutionRecall:
 
     def add(self, x0, sol: OCPSolution) -> None:
         """Remember a successful solution from ``x̂ = x0``."""
-        if self.items.maxlen and sol.success:
-            self.items.append((np.asarray(x0, float).reshape(-1).copy(), sol))
+        if self.items.maxlen and sol.success:  # a copy: the caller owns the arrays it was given
+            keep = replace(sol, **{k: np.array(getattr(sol, k)) for k in ("x", "u", "lam", "mu", "terminal_multiplier",
+                                                                          "u_terminal") if getattr(sol, k) is not None})
+            self.items.append((np.asarray(x0, float).reshape(-1).copy(), keep))
 
     def revisited(self, x0) -> Optional[OCPSolution]:
-        """The latest stored solution from a state within :data:`REVISIT` of ``x0`` (scaled), or None."""
+        """The latest stored solution (a copy of the one added) from a state within :data:`REVISIT` of ``x0``
+        (scaled), or None."""
         x0 = np.asarray(x0, float).reshape(-1)
         for xs, sol in reversed(self.items):
             if float(np.max(np.abs(xs - x0) / self.scale)) <= REVISIT:

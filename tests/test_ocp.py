@@ -260,10 +260,12 @@ def test_newton_retries_from_the_steady_state_when_the_warm_start_declines():
     assert retried >= 1
 
 
-def _haldane_chemostat(D_max: float, integrated_cost: bool):
+def _haldane_chemostat(D_max: float, integrated_cost: bool, dt: float = 0.5, pumping: float = 0.5,
+                       S_max: float = 5.0):
     """Henson & Seborg's bioreactor (μ_m = 0.53 1/h, K_m = 0.12, K_1 = 0.4545, Y = 0.4, S_f = 4 g/l) with the
-    dilution rate D ∈ [0, D_max], sampled at 0.5 h (RK4, 2 steps); cost: pumping minus productivity, integrated
-    over each interval or taken at its start."""
+    dilution rate D ∈ [0, D_max], sampled at ``dt`` hours (RK4, 2 steps); cost: ``pumping·D² - D X`` per hour,
+    integrated over each interval or taken at its start (times ``dt``), or, with ``pumping = 0``, ``-D X`` per
+    sample."""
     import casadi as ca
 
     def ode(x, u):
@@ -271,19 +273,21 @@ def _haldane_chemostat(D_max: float, integrated_cost: bool):
         return ca.vertcat((mu - u[0]) * x[0], u[0] * (4.0 - x[1]) - mu * x[0] / 0.4)
 
     def cost(x, u):
-        return -u[0] * x[0] + 0.5 * u[0] ** 2
+        return -u[0] * x[0] + pumping * u[0] ** 2
 
-    box = dict(x_bounds=([0.0, 0.0], [5.0, 5.0]), u_bounds=([0.0], [D_max]), name="haldane-chemostat")
+    box = dict(x_bounds=([0.0, 0.0], [5.0, S_max]), u_bounds=([0.0], [D_max]), name="haldane-chemostat")
     if integrated_cost:
-        return lq.EconomicOCP.from_ode(ode, cost, 2, 1, 0.5, steps=2, **box)
+        return lq.EconomicOCP.from_ode(ode, cost, 2, 1, dt, steps=2, **box)
 
-    def f(x, u):  # RK4, two steps of 0.25 h, written out
+    def f(x, u):  # RK4, two steps of dt/2, written out
+        h = dt / 2
         for _ in range(2):
-            k1 = ode(x, u); k2 = ode(x + 0.125 * k1, u); k3 = ode(x + 0.125 * k2, u); k4 = ode(x + 0.25 * k3, u)
-            x = x + 0.25 / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            k1 = ode(x, u); k2 = ode(x + h / 2 * k1, u); k3 = ode(x + h / 2 * k2, u); k4 = ode(x + h * k3, u)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         return x
 
-    return lq.EconomicOCP(f, lambda x, u: 0.5 * cost(x, u), 2, 1, **box)
+    per_sample = dt if pumping else 1.0
+    return lq.EconomicOCP(f, lambda x, u: per_sample * cost(x, u), 2, 1, **box)
 
 
 def _own_ocp_cost(prob, x0, N: int) -> float:
@@ -303,23 +307,27 @@ def _own_ocp_cost(prob, x0, N: int) -> float:
     return float(r["f"])
 
 
-@pytest.mark.parametrize("integrated, x0, first", [(False, [3.0, 0.05], "Infeasible_Problem_Detected"),
-                                                   (True, [4.0, 0.05], "Maximum_Iterations_Exceeded")])
-def test_an_ipopt_failure_is_decided_by_a_second_run(integrated, x0, first):
-    """The chemostat's scheme (ii) is feasible from these states (D = 0 keeps every state in its box), yet
-    Ipopt with adaptive μ reported "infeasible" from one and ran out of iterations from the other.  The second
-    run with monotone μ solves both, to KKT points; the first as good as an independently written NLP's."""
-    prob = _haldane_chemostat(0.36, integrated)
+@pytest.mark.parametrize("model, scheme, x0, first, start", [
+    (dict(integrated_cost=False), "ii", [3.0, 0.05], "Infeasible_Problem_Detected", "the same start"),
+    (dict(integrated_cost=True), "ii", [4.0, 0.05], "Maximum_Iterations_Exceeded", "the same start"),
+    (dict(integrated_cost=False, dt=1.0, pumping=0.0, S_max=10.0), "iii", [3.6846728800598085, 0.03518984996597174],
+     "Maximum_Iterations_Exceeded", "the simulated start")])
+def test_an_ipopt_failure_is_decided_by_a_second_run(model, scheme, x0, first, start):
+    """The chemostat's OCPs are feasible from these states (D = 0 keeps every state in its box), yet Ipopt with
+    adaptive μ reported "infeasible" or ran out of iterations.  Monotone μ solves them, from the same start or
+    (the third: it reported infeasible from there) from the model simulated with the steady input; each a KKT
+    point, the first as good as an independently written NLP's."""
+    prob = _haldane_chemostat(0.36, **model)
     ss = lq.solve_steady_state(prob)
     x0 = np.array(x0)
-    sol = lq.OCPSolver(prob, 10, "ii", steady_state=ss).solve(x0)
+    sol = lq.OCPSolver(prob, 10, scheme, steady_state=ss).solve(x0)
     assert sol.success, sol.message
     assert all(a.solver != "ipopt" for a in sol.attempts)  # Ipopt gave the result, not a recorded failure
-    assert f"the first run: {first}" in sol.message and "mu_strategy monotone" in sol.message
-    res = euler_lagrange_residuals(prob, sol, "ii", x0)
+    assert f"mu_strategy monotone from {start}; the first run: {first}" in sol.message
+    res = euler_lagrange_residuals(prob, sol, scheme, x0, lam_bar=ss.lam)
     assert relative_residual(res, sol) < KKT_TOL, {k: float(np.abs(v).max()) for k, v in res.items()}
     np.testing.assert_allclose(sol.x[0], x0)
     assert np.all(sol.u >= -1e-9) and np.all(sol.u <= 0.36 + 1e-9) and np.all(sol.x >= -1e-9)
-    if not integrated:
+    if model == dict(integrated_cost=False):
         own = _own_ocp_cost(prob, x0, 10)  # its bounds relaxed by 1e-8 (Ipopt's default): it may gain ~1e-8
         assert sol.cost <= own + 1e-6 * abs(own)

@@ -36,7 +36,7 @@ def test_a_revisit_is_relative_to_each_states_scale():
     memo.add([2.0, 400.0], sol)
     for i in range(prob.nx):
         e = np.eye(prob.nx)[i] * memo.scale[i]
-        assert memo.revisited(np.array([2.0, 400.0]) + 0.5 * REVISIT * e) is sol
+        assert np.array_equal(memo.revisited(np.array([2.0, 400.0]) + 0.5 * REVISIT * e).u, sol.u)
         assert memo.revisited(np.array([2.0, 400.0]) + 2.0 * REVISIT * e) is None
     np.testing.assert_allclose(memo.scale, [3.5, 90.0])
 
@@ -46,7 +46,7 @@ def test_size_and_clear(cstr):
     memo = SolutionRecall(cstr, 2)
     for x in ([0.1, 0.1], [0.2, 0.2], [0.3, 0.3]):
         memo.add(x, sol)
-    assert memo.revisited([0.1, 0.1]) is None and memo.revisited([0.3, 0.3]) is sol
+    assert memo.revisited([0.1, 0.1]) is None and memo.revisited([0.3, 0.3]) is not None
     memo.clear()
     assert memo.revisited([0.3, 0.3]) is None
     off = SolutionRecall(cstr, 0)
@@ -54,9 +54,9 @@ def test_size_and_clear(cstr):
     assert off.revisited([0.3, 0.3]) is None
 
 
-@pytest.mark.parametrize("bad", [-1, True, 1.5, "4"])
+@pytest.mark.parametrize("bad", [-1, True, 1.5, "4", 10 ** 30])
 def test_recall_option_is_validated(bad):
-    with pytest.raises(lq.ModelError, match="recall must be a non-negative integer"):
+    with pytest.raises(lq.ModelError, match="recall must be an integer from 0 to 1000"):
         lq.OCPOptions(recall=bad)
 
 
@@ -91,6 +91,19 @@ def test_a_cold_solve_forgets(jacketed):
     cold = solver.solve(xs[-2])  # a state of the cycle, solved cold: from the steady state, not recalled
     assert cold.success and len(solver.recall.items) == 1
     assert cold.solver != "newton-riccati" or cold.iterations > 0
+
+
+def test_the_memory_holds_copies(cstr, cstr_ss):
+    """A caller that changes a solution it was given (here: spoils it) does not change what is recalled."""
+    solver = lq.OCPSolver(cstr, 15, "iii", steady_state=cstr_ss)
+    x = np.array([0.3, 0.5])
+    sol = solver.solve(x)
+    ref_u, guess = sol.u.copy(), lq.shift_solution(sol)
+    for a in (sol.x, sol.u, sol.lam, sol.mu):
+        a[...] = np.nan
+    again = solver.solve(x, warm_start=guess)
+    assert again.success and again.iterations == 0 and again.solver == "newton-riccati"
+    np.testing.assert_allclose(again.u, ref_u, atol=1e-12)
 
 
 def test_a_recalled_start_is_checked(cstr, cstr_ss):
