@@ -13,7 +13,7 @@ over), never the caller's.
 - :class:`SQPBackend` — CasADi's ``sqpmethod`` with ``qrqp`` on the
   storage-rotated OCP, exact Hessian, built on first need.
 - :class:`IpoptBackend` — Ipopt on the plain NLP, the last resort; a run that
-  reports infeasibility or fails is decided by a second run with the other
+  reports infeasibility or fails is decided by further runs with the other
   barrier update.
 """
 
@@ -176,7 +176,7 @@ class IpoptBackend:
 
     name = "ipopt"
     usable = True
-    #: Ipopt outcomes that say nothing certain about the NLP, decided by a second run
+    #: Ipopt outcomes that say nothing certain about the NLP, decided by further runs
     SECOND_OPINION = ("Infeasible_Problem_Detected", "Restoration_Failed", "Error_In_Step_Computation",
                       "Maximum_Iterations_Exceeded")
 
