@@ -106,10 +106,11 @@ class OCPSolver:
     Ipopt; it is not in the default chain because it can loop for ever
     where the model is undefined (:mod:`lqempc.fatrop`).
     ``method="ipopt"`` uses Ipopt only.  Given a warm start, a solve from a
-    state this solver met before in the same closed loop (a periodic loop, a
-    loop at its fixed point) starts from that state's solution instead
-    (:mod:`lqempc.recall`, ``OCPOptions(recall=0)`` switches it off); a cold
-    solve forgets them.  A backend that raises (an
+    state among the last few this solver solved since its last cold solve
+    (a periodic closed loop, a loop at its fixed point) starts from that
+    state's solution instead (:mod:`lqempc.recall`; ``OCPOptions(recall=0)``
+    switches it off).  Two loops interleaved on one solver share that memory:
+    give each its own solver, or start each with a cold solve.  A backend that raises (an
     integrator failing outside its domain, say) is recorded with the
     exception and the next one takes over; so is a non-finite result.
 

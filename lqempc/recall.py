@@ -16,7 +16,11 @@ a warm start, starts instead from the solution of a state that agrees with
 other (Newton–Riccati certifies it in zero iterations as a KKT point of the
 full OCP with its :math:`\mu`).  A cold solve (no warm start) clears the
 memory, so that cold solves, and closed loops that begin with one, do not
-depend on what the solver did before.
+depend on what the solver did before.  The memory belongs to the solver, not
+to a loop: loops interleaved on one solver share it (a state one of them met
+is then started from the other's solution there, a KKT point from the same
+state, though possibly another local minimum than its own shifted start
+would reach).
 
 What chose it (``python analysis/bench.py --section peers``, scheme (iii),
 N = 20): the jacketed CSTR's closed loop settles after five steps into a
