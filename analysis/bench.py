@@ -453,12 +453,22 @@ def _peer_rows():
             ("jacketed CSTR (T <= 420, h active)", lq.models.jacketed_cstr, None)]
 
 
+def _lqempc_solver(prob, N, ss, recall: bool):
+    """lqempc's solver of scheme (iii), with or without its recall of revisited states (a release before
+    ``OCPOptions.recall`` has none: both are then the same)."""
+    try:
+        options = lq.OCPOptions(recall=4 if recall else 0)
+    except TypeError:
+        options = lq.OCPOptions()
+    return lq.OCPSolver(prob, N, "iii", steady_state=ss, options=options)
+
+
 def bench_peers(repeats: int, N: int = 20, steps: int = 30, rows: str = "") -> None:
     """Closed-loop steps of scheme (iii) side by side: lqempc, plain Ipopt and FATROP on the same NLP."""
     print(f"\nPeers: scheme (iii), N = {N}, warm-started closed loops of {steps} steps, median step time")
     print(f"{'model':>36} {'lqempc [ms]':>12} {'Ipopt [ms]':>11} {'FATROP [ms]':>12} {'vs Ipopt':>9} "
-          f"{'vs FATROP':>10} {'means l/I/F [ms]':>18} {'max|Δu|/range':>14} {'Δcost rel':>10} {'Δclosed loop':>14} "
-          f"{'lqempc paths':>24}")
+          f"{'vs FATROP':>10} {'means l/I/F [ms]':>18} {'no recall [ms]':>15} {'max|Δu|/range':>14} "
+          f"{'Δcost rel':>10} {'Δclosed loop':>14} {'lqempc paths':>24}")
     for label, make, _ in _peer_rows():
         if rows not in label:
             continue
@@ -467,14 +477,14 @@ def bench_peers(repeats: int, N: int = 20, steps: int = 30, rows: str = "") -> N
         sc = lq.linearize(prob, ss).scaling
         x0 = np.clip(ss.x + 0.05 * sc.x * np.where(np.arange(prob.nx) % 2, -1.0, 1.0), prob.x_lb, prob.x_ub)
         runs = {}
-        for name in ("ipopt", "fatrop", "lqempc"):
+        for name in ("ipopt", "fatrop", "lqempc", "no recall"):
             best = None
             for _ in range(max(1, repeats // 5)):
-                solver = _StagewisePeer(prob, N, ss, name) if name != "lqempc" else \
-                    lq.OCPSolver(prob, N, "iii", steady_state=ss)
+                solver = _StagewisePeer(prob, N, ss, name) if name in ("ipopt", "fatrop") else \
+                    _lqempc_solver(prob, N, ss, recall=name == "lqempc")
                 x, guess, ts, us, cs, paths, realised = x0.copy(), None, [], [], [], {}, 0.0
                 for _ in range(steps):
-                    if name == "lqempc":
+                    if name in ("lqempc", "no recall"):
                         sol = solver.solve(x, warm_start=guess)
                         u, c, dt, ok = sol.u[0], sol.cost, sol.solve_time, sol.success
                         guess = lq.shift_solution(sol)
@@ -497,7 +507,8 @@ def bench_peers(repeats: int, N: int = 20, steps: int = 30, rows: str = "") -> N
         dr = (runs["lqempc"][4] - runs["ipopt"][4]) / max(1.0, abs(runs["ipopt"][4]))
         means = "/".join(f"{1e3 * runs[n][5]:.2f}" for n in ("lqempc", "ipopt", "fatrop"))
         print(f"{label:>36} {1e3 * tl:>12.2f} {1e3 * ti:>11.2f} {1e3 * tf:>12.2f} {ti / tl:>9.1f} {tf / tl:>10.2f} "
-              f"{means:>18} {du:>14.1e} {dc:>10.1e} {dr:>+14.1e} {paths:>24}", flush=True)
+              f"{means:>18} {1e3 * runs['no recall'][0]:>15.2f} {du:>14.1e} {dc:>10.1e} {dr:>+14.1e} {paths:>24}",
+              flush=True)
 
 
 def bench_warm(repeats: int, steps: int = 40) -> None:
