@@ -191,12 +191,17 @@ class IpoptBackend:
         self.options = opts
         self._solvers: dict = {}
 
+    @property
+    def other_mu_strategy(self) -> str:
+        """The barrier update of the further runs: monotone, or adaptive where the options ask for monotone."""
+        return "adaptive" if self.options.get("mu_strategy") == "monotone" else "monotone"
+
     def _solver(self, second: bool = False):
         """The Ipopt of the NLP; ``second``: with the other barrier update (built on first need)."""
         if second not in self._solvers:
             nlp, opts = self.nlp, dict(self.options)
             if second:
-                opts["mu_strategy"] = "adaptive" if opts.get("mu_strategy") == "monotone" else "monotone"
+                opts["mu_strategy"] = self.other_mu_strategy
             name = f"ocp_{nlp.scheme.value}_{nlp.N}" + ("_second" if second else "")
             self._solvers[second] = ca.nlpsol(name, "ipopt", nlp.nlp(None), {
                 "ipopt": opts, "print_time": False, "error_on_fail": False, "expand": True})
@@ -209,7 +214,7 @@ class IpoptBackend:
         sol, att, first = self._run(x0, guess, False)
         if sol.success or first not in self.SECOND_OPINION:
             return sol, att
-        mu = "monotone" if self.options.get("mu_strategy") != "monotone" else "adaptive"
+        mu = self.other_mu_strategy
         spent, tried = att.time, []
         simulated = self.nlp.simulated_guess(x0)
         for start, w in (("the same start", guess.w), ("the simulated start", simulated)):

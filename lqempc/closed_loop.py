@@ -8,6 +8,7 @@ from typing import Optional
 import numpy as np
 
 from ._compat import keyword_only
+from .buffered import Buffered
 from .exceptions import ModelError
 from .options import OCPOptions
 from .ocp import OCPSolver, ocp_solver, shift_solution
@@ -219,21 +220,11 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
 
 
 def _plant(prob: EconomicOCP):
-    """``(x, u) -> f(x, u)`` through CasADi's buffer interface: the same evaluation as ``prob.f(x, u)``
-    without its conversions to and from ``DM`` (a third of a warm reactor step).  One per loop: a buffer
-    is not shared between threads."""
-    buf, trigger = prob.f.buffer()
-    out = np.zeros(prob.nx)
-    buf.set_res(0, memoryview(out))
-
-    def step(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        xa, ua = np.ascontiguousarray(x, float), np.ascontiguousarray(u, float)
-        buf.set_arg(0, memoryview(xa))
-        buf.set_arg(1, memoryview(ua))
-        trigger()
-        return out.copy()
-
-    return step
+    """``(x, u) -> f(x, u)`` through CasADi's buffer interface (:class:`lqempc.buffered.Buffered`): the same
+    evaluation as ``prob.f(x, u)`` without its conversions to and from ``DM`` (a third of a warm reactor
+    step).  One per loop: a buffer is not shared between threads."""
+    f = Buffered(prob.f, (np.zeros(prob.nx),))
+    return lambda x, u: f(x, u)[0].copy()
 
 
 def _next_guess(sol, warm_start, scheme: Scheme):

@@ -223,6 +223,11 @@ class RiccatiNewton:
         """How far a row may exceed 0 and still hold: ``tol`` relative to the steady state's size."""
         return self.tol * max(1.0, float(np.max(np.abs(np.concatenate([self.ss.x, self.ss.u])))))
 
+    def tol_mu(self, grad_max: float, lam: np.ndarray) -> float:
+        """Below which a working-set multiplier counts as zero: ``tol`` relative to the cost gradient's
+        largest entry ``grad_max`` and the adjoints'."""
+        return self.tol * max(1.0, grad_max, float(np.abs(lam).max()))
+
     def _rows_handed_over(self, W: np.ndarray) -> None:
         """A fused start on ``W`` that gave no result: after three in a row, that working set keeps the stepwise
         path (Williams–Otto's scheme (iii) loops handed over at every step: their rows stall the explicit
@@ -291,7 +296,7 @@ class RiccatiNewton:
                 return NewtonResult(False, r[0], X, U, lam, float("nan"), total + r[1], nu)
             X, U, lam, mu, nu, st, its = r
             total += its
-            tol_mu = self.tol * max(1.0, float(np.abs(st.G).max()), float(np.abs(lam).max()))
+            tol_mu = self.tol_mu(float(np.abs(st.G).max()), lam)
             g = st.g.copy()
             g[N, 2 * self.prob.nx:] = -np.inf  # rows of the auxiliary u_N are checked apart
             if update_working_set(W, mu, g, tol_mu, self.tol_g):

@@ -40,7 +40,9 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
+from .buffered import Buffered
 from .problem import Scheme
+from .riccati.homogeneous import pivots_pd
 
 __all__ = ["FusedIteration", "interior_start", "FUSED_MAX"]
 
@@ -48,19 +50,24 @@ __all__ = ["FusedIteration", "interior_start", "FUSED_MAX"]
 FUSED_MAX = 12
 
 
-def _backward_stage(nx: int, nu: int) -> ca.Function:
-    """``(P̂_{k+1}, [A B], ∇ℓ, H, c) -> (P̂_k, K̂_k, Q^uu_k)`` in ``x̂ = (δx, 1)``, structural zeros kept."""
+def stage_symbols(nx: int, nu: int) -> tuple:
+    """``(P̂_{k+1}, [A B], ∇ℓ, H, c)`` of one stage as SX symbols, and its ``M_k = Ĥ_k + Ĵ_kᵀP̂_{k+1}Ĵ_k`` in
+    ``x̂ = (δx, 1)`` (the gap ``c`` and the gradient joined to ``[A B]`` and ``H``; structural zeros kept)."""
     m, nz = nx + 1, nx + nu
     P = ca.SX.sym("P", m, m)
     J, G, H, c = ca.SX.sym("J", nx, nz), ca.SX.sym("G", nz), ca.SX.sym("H", nz, nz), ca.SX.sym("c", nx)
     one = ca.SX(1, m + nu)
     one[0, nx] = 1.0
     Jh = ca.vertcat(ca.horzcat(J[:, :nx], c, J[:, nx:]), one)
-    zero = ca.SX(1, 1)
-    Hh = ca.vertcat(ca.horzcat(H[:nx, :nx], G[:nx], H[:nx, nx:]),
-                    ca.horzcat(G[:nx].T, zero, G[nx:].T),
+    Hh = ca.vertcat(ca.horzcat(H[:nx, :nx], G[:nx], H[:nx, nx:]), ca.horzcat(G[:nx].T, ca.SX(1, 1), G[nx:].T),
                     ca.horzcat(H[nx:, :nx], G[nx:], H[nx:, nx:]))
-    M = Hh + ca.mtimes([Jh.T, P, Jh])
+    return (P, J, G, H, c), Hh + ca.mtimes([Jh.T, P, Jh])
+
+
+def _backward_stage(nx: int, nu: int) -> ca.Function:
+    """``(P̂_{k+1}, [A B], ∇ℓ, H, c) -> (P̂_k, K̂_k, Q^uu_k)`` in ``x̂ = (δx, 1)``."""
+    m = nx + 1
+    (P, J, G, H, c), M = stage_symbols(nx, nu)
     Quu, Qux = M[m:, m:], M[m:, :m]
     K = -Qux / Quu if nu == 1 else -ca.solve(Quu, Qux)
     return ca.Function("fused_backward", [P, J, G, H, c], [M[:m, :m] + ca.mtimes(Qux.T, K), K, Quu])
@@ -200,31 +207,14 @@ class FusedIteration:
         data, s0 = _at_iterate(nw, x0, X, U, L)
         X1, U1, L1, Quu = _step(nw, x0, X, U, data)
         s1 = _at_new_point(nw, x0, X1, U1, L1)
-        self._F = ca.Function("fused_newton", [x0, X, U, L], [X1, U1, L1, Quu, s0, s1])
-        self._outs = (np.zeros((N + 1, nx)), np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N, nu, nu)),
-                      np.zeros(5), np.zeros(5))
-        self._buf, self._trigger = self._F.buffer()
-        for j, a in enumerate(self._outs):
-            self._buf.set_res(j, memoryview(a))
+        self._F = Buffered(ca.Function("fused_newton", [x0, X, U, L], [X1, U1, L1, Quu, s0, s1]),
+                           (np.zeros((N + 1, nx)), np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N, nu, nu)),
+                            np.zeros(5), np.zeros(5)))
 
     def __call__(self, x0: np.ndarray, X: np.ndarray, U: np.ndarray, lam: np.ndarray) -> tuple:
         """``(X⁺, U⁺, λ⁺, Q^uu, s₀, s₁)``, ``s = (primal, dual, finiteness sum, cost, rows' max)``
         (raises where the model does)."""
-        ins = [np.ascontiguousarray(a, float) for a in (x0, X, U, lam)]
-        for i, a in enumerate(ins):
-            self._buf.set_arg(i, memoryview(a))
-        self._trigger()
-        return self._outs
-
-
-def _pivots_pd(Quu: np.ndarray) -> bool:
-    if Quu.shape[1] == 1:
-        return bool(np.all(Quu > 0.0))
-    try:
-        np.linalg.cholesky(Quu)  # stacked: one test per stage
-    except np.linalg.LinAlgError:
-        return False
-    return True
+        return self._F(x0, X, U, lam)
 
 
 def interior_start(nw, x0, X, U, lam, uN):
@@ -249,7 +239,7 @@ def interior_start(nw, x0, X, U, lam, uN):
                 return None
             if s0[0] <= tol and s0[1] <= tol:
                 return _accept(nw, X, U, lam, s0, uN, 0)
-        if not _pivots_pd(Quu):
+        if not pivots_pd(Quu):
             return None if it == 0 else (X, U, lam, it)
         X, U, lam = X1.copy(), U1.copy(), L1.copy()
         if not np.isfinite(s1[2]):

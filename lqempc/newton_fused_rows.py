@@ -42,7 +42,9 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
-from .newton_fused import FUSED_MAX, _check_stage, _dual_stage, converged_result, existing_rows, flat, row_values
+from .buffered import Buffered
+from .newton_fused import (FUSED_MAX, _check_stage, _dual_stage, converged_result, existing_rows, flat,
+                           row_values, stage_symbols)
 from .problem import Scheme
 
 __all__ = ["FusedRows", "rows_start"]
@@ -85,16 +87,9 @@ def _bound_jacobian(nw) -> np.ndarray:
 
 def _stage_fn(nx: int, nu: int, sig: tuple) -> ca.Function:
     """``(P̂_{k+1}, [A B], ∇ℓ, H, c, g_rows) -> (P̂_k, K, K^ν, S)`` of a stage with the rows ``sig``."""
-    m, nz, r = nx + 1, nx + nu, len(sig)
-    P = ca.SX.sym("P", m, m)
-    J, G, H, c, gv = (ca.SX.sym("J", nx, nz), ca.SX.sym("G", nz), ca.SX.sym("H", nz, nz), ca.SX.sym("c", nx),
-                      ca.SX.sym("g", r))
-    one = ca.SX(1, m + nu)
-    one[0, nx] = 1.0
-    Jh = ca.vertcat(ca.horzcat(J[:, :nx], c, J[:, nx:]), one)
-    Hh = ca.vertcat(ca.horzcat(H[:nx, :nx], G[:nx], H[:nx, nx:]), ca.horzcat(G[:nx].T, ca.SX(1, 1), G[nx:].T),
-                    ca.horzcat(H[nx:, :nx], G[nx:], H[nx:, nx:]))
-    M = Hh + ca.mtimes([Jh.T, P, Jh])
+    m, r = nx + 1, len(sig)
+    (P, J, G, H, c), M = stage_symbols(nx, nu)
+    gv = ca.SX.sym("g", r)
     Fx, Fu = ca.SX(r, m), ca.SX(r, nu)
     for a, (kind, i, s, _) in enumerate(sig):
         if kind == "u":
@@ -145,14 +140,11 @@ class FusedRows:
                                                                                  L1[:, 1:])
         s1 = self._tests(nw, x0, X1, U1, L1, Mu1, c1 + X1[:, 1:], g1, ell1, h1, bounds, du=du1)
         outs = [ca.densify(o) for o in (X1, U1, L1, Mu1, S, s0, s1)]  # the buffers are dense arrays
-        self._F = ca.Function("fused_rows_newton", [x0, X, U, L, Mu], outs)
         self._sizes = [nu + len(r) for r in self.rows]
         self._groups = self._group_stages()
-        self._outs = (np.zeros((N + 1, nx)), np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N + 1, ng)),
-                      np.zeros(sum(n * n for n in self._sizes)), np.zeros(7), np.zeros(7))
-        self._buf, self._trigger = self._F.buffer()
-        for j, a in enumerate(self._outs):
-            self._buf.set_res(j, memoryview(a))
+        self._F = Buffered(ca.Function("fused_rows_newton", [x0, X, U, L, Mu], outs),
+                           (np.zeros((N + 1, nx)), np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N + 1, ng)),
+                            np.zeros(sum(n * n for n in self._sizes)), np.zeros(7), np.zeros(7)))
 
     def _step(self, nw, x0, X, U, st, bounds) -> tuple:
         """Backward over the stages (unrolled: their rows differ), then forward: the new iterate and μ."""
@@ -214,11 +206,7 @@ class FusedRows:
         return ca.mtimes(ca.DM(self._Gb.T), Mu[:self._Gb.shape[0], :])
 
     def __call__(self, x0, X, U, lam, mu) -> tuple:
-        ins = [np.ascontiguousarray(a, float) for a in (x0, X, U, lam, mu)]
-        for i, a in enumerate(ins):
-            self._buf.set_arg(i, memoryview(a))
-        self._trigger()
-        return self._outs
+        return self._F(x0, X, U, lam, mu)
 
     def stages_ok(self, S: np.ndarray) -> bool:
         """Every stage's rows are held by its inputs (their normalised ``F_u`` of full row rank, as the
@@ -284,7 +272,7 @@ def rows_start(nw, x0, X, U, lam, mu, uN, W):
 def _accept(nw, X, U, lam, mu, W, s, uN, its: int):
     """The converged result where the working set stands (multipliers clearly positive, no other row
     violated) and the auxiliary ``u_N`` exists; else None."""
-    tol_mu = nw.tol * max(1.0, float(s[6]), float(np.abs(lam).max()))
+    tol_mu = nw.tol_mu(float(s[6]), lam)
     if not (s[4] > tol_mu and s[5] <= nw.tol_g):  # a weak or negative multiplier, a violated row: the stepwise path
         return None
     return converged_result(nw, X, U, lam, mu, W, float(s[3]), its, uN)

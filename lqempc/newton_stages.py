@@ -7,6 +7,7 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
+from .buffered import Buffered
 from .problem import EconomicOCP
 from .stage_rows import RowSet
 
@@ -52,11 +53,9 @@ class StageModel:
             outs.append(ca.densify(ca.jacobian(hx, z)))
         self.function = ca.Function("newton_stage", [x, u, lam, muh], outs).map(N)  # also composed by newton_fused
         nz = nx + nu
-        self._out = [np.zeros((N, nx)), np.zeros((N, nz, nx)), np.zeros((N, nz)), np.zeros((N, nz, nz)),
-                     np.zeros(N), np.zeros((N, nh))] + ([np.zeros((N, nz, nh))] if nh else [])
-        self._buffer, self._trigger = self.function.buffer()
-        for j, a in enumerate(self._out):
-            self._buffer.set_res(j, memoryview(a))
+        self._buffered = Buffered(self.function, [np.zeros((N, nx)), np.zeros((N, nz, nx)), np.zeros((N, nz)),
+                                                  np.zeros((N, nz, nz)), np.zeros(N), np.zeros((N, nh))]
+                                  + ([np.zeros((N, nz, nh))] if nh else []))
         self.h = ca.Function("newton_h", [x, u], [hx, ca.densify(ca.jacobian(hx, z))])
         has_u = np.zeros(nh, bool)
         has_u[list(ca.jacobian(hx, u).sparsity().row())] = True  # structural: rows of h that see the input
@@ -67,11 +66,8 @@ class StageModel:
                  uN: np.ndarray) -> Stages:
         """Every stage's data at ``(X, U, λ, μ)``, ``u_N`` for ``h`` at the end (raises where the model does)."""
         N, nh = self.N, self.prob.nh
-        ins = [np.ascontiguousarray(a) for a in (X[:N], U, lam[1:], mu[:N, self.rows.ng - nh:])]
-        for i, a in enumerate(ins):
-            self._buffer.set_arg(i, memoryview(a))
-        self._trigger()
-        st, out = Stages(), self._out
+        out = self._buffered(X[:N], U, lam[1:], mu[:N, self.rows.ng - nh:])
+        st = Stages()
         st.F, J, st.G, st.H, ell, st.h = out[:6]
         st.J = J.transpose(0, 2, 1)
         st.cost = float(ell.sum())

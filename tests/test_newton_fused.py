@@ -127,7 +127,7 @@ def test_fused_start_declines_where_the_evaluation_fails():
         calls.append(1)
         raise RuntimeError("Error in Function::call for 'fused_newton'")
 
-    nw.fused._trigger = failing
+    nw.fused._F._trigger = failing
     X, U = np.tile(ss.x, (6, 1)), np.tile(ss.u, (5, 1))
     plain = RiccatiNewton(prob, 5, Scheme.LINEAR_PENALTY, ss)
     plain._fused = False

@@ -19,11 +19,24 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-__all__ = ["backward", "backward_list", "CompiledBackward", "CompiledForward", "COMPILED_MAX", "NOT_PD"]
+from ..buffered import Buffered
+
+__all__ = ["backward", "backward_list", "pivots_pd", "CompiledBackward", "CompiledForward", "COMPILED_MAX", "NOT_PD"]
 
 #: stages with ``dim x̂ + nu`` up to this run the backward recursion compiled (CompiledBackward)
 COMPILED_MAX = 8  # measured: compiled wins at 4 and 6 (nx = 2, 4), numpy from 10 on
 NOT_PD = "reduced Hessian not positive definite"
+
+
+def pivots_pd(Quu: np.ndarray) -> bool:
+    """Whether every stacked pivot ``Quu (N, nu, nu)`` is positive definite (one Cholesky test per stage)."""
+    if Quu.shape[1] == 1:
+        return bool(np.all(Quu > 0.0))
+    try:
+        np.linalg.cholesky(Quu)
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 def _pivot(Quu: np.ndarray, Qux: np.ndarray):
@@ -94,29 +107,14 @@ class CompiledBackward:
         Quu, Qux = M[m:, m:], M[m:, :m]
         K = -ca.solve(Quu, Qux)
         Pn = M[:m, :m] + ca.mtimes(Qux.T, K)
-        self._F = ca.Function("riccati_stage", [P, J, H], [Pn, K, Quu]).mapaccum("riccati_backward", N)
-        self._outs = (np.zeros((N, m, m)), np.zeros((N, m, nu)), np.zeros((N, nu, nu)))
-        self._buf, self._trigger = self._F.buffer()
-        for j, a in enumerate(self._outs):
-            self._buf.set_res(j, memoryview(a))
-        self.nu = nu
+        self._F = Buffered(ca.Function("riccati_stage", [P, J, H], [Pn, K, Quu]).mapaccum("riccati_backward", N),
+                           (np.zeros((N, m, m)), np.zeros((N, m, nu)), np.zeros((N, nu, nu))))
 
     def __call__(self, Jt: np.ndarray, Ht: np.ndarray, PN: np.ndarray):
-        buf, (Pa, Ka, Quu) = self._buf, self._outs
         # column-major inputs: the blocks of a horzcat are C-ordered (N, cols, rows) arrays
-        ins = [np.ascontiguousarray(PN), np.ascontiguousarray(Jt[::-1].transpose(0, 2, 1)),
-               np.ascontiguousarray(Ht[::-1])]
-        for i, a in enumerate(ins):
-            buf.set_arg(i, memoryview(a))
-        self._trigger()
-        if self.nu == 1:
-            if not np.all(Quu > 0.0):
-                return NOT_PD
-        else:
-            try:
-                np.linalg.cholesky(Quu)  # stacked: one test per stage
-            except np.linalg.LinAlgError:
-                return NOT_PD
+        Pa, Ka, Quu = self._F(PN, Jt[::-1].transpose(0, 2, 1), Ht[::-1])
+        if not pivots_pd(Quu):
+            return NOT_PD
         Ps = np.concatenate([Pa[::-1], PN[None]])  # P̂ symmetric: its transpose is itself
         return Ps, Ka[::-1].transpose(0, 2, 1)
 
@@ -134,21 +132,13 @@ class CompiledForward:
         v = ca.mtimes(K, xh)
         nxt = ca.mtimes(J, ca.vertcat(xh, v))
         lam = ca.mtimes(P[:nx, :], xh)
-        self._F = ca.Function("riccati_forward_stage", [xh, J, K, P], [nxt, v, lam]).mapaccum("riccati_forward", N)
-        self._outs = (np.zeros((N, m)), np.zeros((N, nu)), np.zeros((N, nx)))
-        self._buf, self._trigger = self._F.buffer()
-        for j, a in enumerate(self._outs):
-            self._buf.set_res(j, memoryview(a))
+        self._F = Buffered(ca.Function("riccati_forward_stage", [xh, J, K, P], [nxt, v, lam])
+                           .mapaccum("riccati_forward", N), (np.zeros((N, m)), np.zeros((N, nu)), np.zeros((N, nx))))
         self.nx = nx
 
     def __call__(self, xh0: np.ndarray, Jt: np.ndarray, Ks: np.ndarray, Ps: np.ndarray):
         """``(X̂ (N+1, m), V (N, nu), λ (N+1, nx))`` from ``x̂_0`` and the stage data."""
-        ins = [np.ascontiguousarray(xh0, float), np.ascontiguousarray(Jt.transpose(0, 2, 1)),
-               np.ascontiguousarray(Ks.transpose(0, 2, 1)), np.ascontiguousarray(Ps[:-1].transpose(0, 2, 1))]
-        for i, a in enumerate(ins):
-            self._buf.set_arg(i, memoryview(a))
-        self._trigger()
-        Xn, V, L = self._outs
+        Xn, V, L = self._F(xh0, Jt.transpose(0, 2, 1), Ks.transpose(0, 2, 1), Ps[:-1].transpose(0, 2, 1))
         Xh = np.vstack([xh0[None], Xn])
         lam = np.vstack([L, (Ps[-1][:self.nx] @ Xh[-1])[None]])
         return Xh, V.copy(), lam
