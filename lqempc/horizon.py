@@ -204,11 +204,17 @@ def _bisect(distance, d0: float, N_max: int, tol: float, dist: dict, stat: dict,
     if first > N_max:
         return result(None)
     if not any(d <= tol for d in dist.values()):
+        failed = False
         if first == 0 and not reach(N_max):
-            return result(None)
-        known = max([first] + [n + 1 for n, d in dist.items() if not d <= tol])  # unreachable below it
+            # a distance solved above tol proves nothing is reached by N_max (d is monotone); a failed solve
+            # (inf) proves nothing: then the horizons are stepped up from 1 (the jacketed CSTR with T in mK:
+            # d(30) ran out of iterations, d(5) = 0)
+            if np.isfinite(dist[N_max]):
+                return result(None)
+            failed = True
+        known = max([first] + [n + 1 for n, d in dist.items() if np.isfinite(d) and not d <= tol])
         step, N = 1, min(known + 1, N_max)
-        while first > 0 and not reach(N):
+        while (first > 0 or failed) and not reach(N):
             if N == N_max:
                 return result(None)
             N, step = min(N_max, N + step), 2 * step

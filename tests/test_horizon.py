@@ -82,3 +82,40 @@ def test_several_tolerances_closed_form_scalar():
     maps = lq.min_time_maps(prob, [[3.5], [-2.2]], 10, tols, steady_state=ss, serial=True)
     for t in tols:
         assert [r.N for r in maps[t]] == [int(np.ceil(3.5 - t)), int(np.ceil(2.2 - t))]
+
+
+def test_a_failed_probe_at_n_max_proves_nothing():
+    """Only a distance solved above tol at N_max says "not reached"; where that solve failed (inf) the
+    horizons are stepped up from 1, and the true minimal time is found."""
+    from lqempc.horizon import _bisect
+
+    true_d = {N: max(0.0, 1.0 - 0.25 * N) for N in range(31)}  # reached from N = 4 on
+
+    def distance(N):
+        return (np.inf, "Maximum_Iterations_Exceeded") if N == 30 else (true_d[N], "Solve_Succeeded")
+
+    r = _bisect(distance, 1.0, 30, 1e-6, {}, {})
+    assert r.N == 4
+    solved = _bisect(lambda N: (0.5, "Solve_Succeeded"), 1.0, 30, 1e-6, {}, {})
+    assert solved.N is None and list(solved.distances) == [30]  # a solved d(N_max) > tol: one probe, None
+
+
+def test_min_time_does_not_depend_on_the_temperatures_unit():
+    """The jacketed CSTR with T in mK (and Q in J/h): from (1 kmol/m³, 350 K) x̄ is reached in as many steps as
+    with T in K.  Before, Ipopt ran out of iterations at d(30) in mK, and the search answered "not within 30"."""
+    import casadi as ca
+
+    F, V, T0, k0, E, R, dH, rho, Cp = 5.0, 1.0, 300.0, 8.46e6, 5.0e4, 8.314, -1.15e4, 1000.0, 0.231
+
+    def ode(x, u):
+        T, Q = x[1] / 1000.0, u[1] / 1000.0
+        r = k0 * ca.exp(-E / (R * T)) * x[0] ** 2
+        return ca.vertcat(F / V * (u[0] - x[0]) - r,
+                          1000.0 * (F / V * (T0 - T) - dH / (rho * Cp) * r + Q / (rho * Cp * V)))
+
+    mk = lq.EconomicOCP.from_ode(ode, lambda x, u: -k0 * ca.exp(-E / (R * x[1] / 1000.0)) * x[0] ** 2, 2, 2, 0.01,
+                                 x_bounds=([0.0, None], [None, 420000.0]), u_bounds=([0.5, -5e8], [7.5, 5e8]),
+                                 constraints=lambda x, u: -u[1] / 1000.0 - 1000.0 * (x[1] / 1000.0 - 300.0))
+    ref = lq.min_time_horizon(lq.models.jacketed_cstr(), np.array([1.0, 350.0]), 30)
+    assert ref is not None
+    assert lq.min_time_horizon(mk, np.array([1.0, 350000.0]), 30) == ref
