@@ -6,7 +6,7 @@ import functools
 import inspect
 import warnings
 
-__all__ = ["keyword_only", "warn_renamed"]
+__all__ = ["keyword_only", "warn_renamed", "renamed"]
 
 
 def warn_renamed(old: str, new: str, stacklevel: int = 3) -> None:
@@ -42,6 +42,38 @@ def keyword_only(*names: str):
                 args = args[:n_pos]
             return fn(*args, **kwargs)
 
+        return wrapper
+
+    return deco
+
+
+def renamed(**old_to_new: str):
+    """Accept the keywords ``old=`` under their new names for one release, with a ``DeprecationWarning``.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> @renamed(solver="method")
+    ... def f(*, method="auto"):
+    ...     return method
+    >>> with warnings.catch_warnings(record=True) as w:
+    ...     warnings.simplefilter("always")
+    ...     f(solver="osqp"), w[0].category.__name__
+    ('osqp', 'DeprecationWarning')
+    """
+
+    def deco(fn):
+        @functools.wraps(fn)
+        def wrapper(*args, **kwargs):
+            for old, new in old_to_new.items():
+                if old in kwargs:
+                    if new in kwargs:
+                        raise TypeError(f"{fn.__qualname__}() got both {old!r} (deprecated) and {new!r}")
+                    warn_renamed(f"{fn.__qualname__.replace('.__init__', '')}({old}=...)", f"{new}=...")
+                    kwargs[new] = kwargs.pop(old)
+            return fn(*args, **kwargs)
+
+        wrapper.__lqempc_renamed__ = dict(old_to_new)
         return wrapper
 
     return deco

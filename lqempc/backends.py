@@ -12,9 +12,10 @@ over), never the caller's.
   result is used only when it satisfies every inequality.
 - :class:`SQPBackend` — CasADi's ``sqpmethod`` with ``qrqp`` on the
   storage-rotated OCP, exact Hessian, built on first need.
-- :class:`IpoptBackend` — Ipopt on the plain NLP, the last resort; a run that
-  reports infeasibility or fails is decided by further runs with the other
-  barrier update.
+- :class:`IpoptBackend` — Ipopt on the plain NLP in scaled variables
+  (:meth:`lqempc.nlp.OCPNLP.scaled_nlp`: the same iterates in any units),
+  the last resort; a run that reports infeasibility or fails is decided by
+  further runs with the other barrier update.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ class NewtonBackend:
     name = "newton-riccati"
     usable = True
 
-    def __init__(self, nlp: OCPNLP, tol: float = 1e-9):
+    def __init__(self, nlp: OCPNLP, tol: float = 1e-10):
         self.nlp = nlp
         self.newton = RiccatiNewton(nlp.prob, nlp.N, nlp.scheme, nlp.ss, tol=tol)
 
@@ -190,6 +191,7 @@ class IpoptBackend:
         opts.update(options or {})
         self.options = opts
         self._solvers: dict = {}
+        self._scales = None  # (d_w, r_g, c) of the scaled NLP Ipopt solves (OCPNLP.scaled_nlp)
 
     @property
     def other_mu_strategy(self) -> str:
@@ -203,7 +205,11 @@ class IpoptBackend:
             if second:
                 opts["mu_strategy"] = self.other_mu_strategy
             name = f"ocp_{nlp.scheme.value}_{nlp.N}" + ("_second" if second else "")
-            self._solvers[second] = ca.nlpsol(name, "ipopt", nlp.nlp(None), {
+            if self._scales is None:
+                problem, *self._scales = nlp.scaled_nlp()
+            else:
+                problem = nlp.scaled_nlp()[0]
+            self._solvers[second] = ca.nlpsol(name, "ipopt", problem, {
                 "ipopt": opts, "print_time": False, "error_on_fail": False, "expand": True})
         return self._solvers[second]
 
@@ -231,10 +237,15 @@ class IpoptBackend:
 
     def _run(self, x0: np.ndarray, guess: Guess, second: bool):
         nlp, S = self.nlp, self._solver(second)
+        d, r, c = self._scales
+        a = nlp.args(x0)
+        with np.errstate(invalid="ignore"):  # infinite bounds stay infinite
+            args = dict(p=a["p"], lbx=a["lbx"] / d, ubx=a["ubx"] / d, lbg=a["lbg"] / r, ubg=a["ubg"] / r,
+                        x0=np.asarray(guess.w, float) / d)
         t0 = time.perf_counter()
         try:
             with quiet():
-                res = S(**dict(nlp.args(x0), x0=guess.w))
+                res = OCPNLP.unscale(S(**args), d, r, c)
         finally:
             dt = time.perf_counter() - t0
         st = S.stats()

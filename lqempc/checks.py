@@ -268,12 +268,15 @@ def local_strict_dissipativity(ctx: CheckContext):
                       "quadratic test does not apply; inconclusive."), {}
     st = ctx.storage
     data = st.to_dict()
-    where = ("on all of R^(nx+nu)" if not st.active_rows else
-             "on the critical cone of the active rows " + ", ".join(
-                 f"{names[i]} (μ̄ = {lqa.mu_bar[i]:.3g})" for i in st.active_rows))
+    listed = ", ".join(f"{names[i]} (μ̄ = {lqa.mu_bar[i]:.3g})" for i in st.active_rows)
+    where = "on all of R^(nx+nu)" if not st.active_rows else "on the critical cone of the active rows " + listed
     data["active_names"] = [names[i] for i in st.active_rows]
     if not st.success:
         return None, f"the storage SDP did not solve (status {st.status}); inconclusive.", data
+    if st.margin == float("inf"):
+        return True, (f"the critical cone of the active rows {listed} is {{0}}: the active rows fix (Δx, Δu) near (x̄, ū), so "
+                      "there is no direction left to dissipate along and the rotated cost grows linearly "
+                      "(μ̄ > 0 on every active row): strictly dissipative near (x̄, ū)."), data
     if st.margin > 1e-9:
         return True, (f"a quadratic storage ½ΔxᵀPΔx (P symmetric) rotates the Lagrangian Hessian W to a matrix "
                       f"positive definite {where} (smallest eigenvalue {st.margin:.3g} in scaled units): strictly "
@@ -283,10 +286,27 @@ def local_strict_dissipativity(ctx: CheckContext):
                    "sense, which for the LQ approximation is also necessary."), data
 
 
+#: a sampled successor this many state ranges from x̄ (or a rotated cost this many squared cost scales)
+#: is an overflow of the model's map, not a number to report
+OVERFLOW_RANGES = 1e6
+
+
+def _blown_up(fv: np.ndarray, x_bar: np.ndarray, sx: np.ndarray, vals: np.ndarray, c: float) -> np.ndarray:
+    """Samples whose successor ``f(z)`` (columns of ``fv``) is not finite or lies more than
+    :data:`OVERFLOW_RANGES` state ranges from ``x̄``, or whose rotated cost exceeds its square in cost
+    scales: an explicit integrator that blew up at a corner of the box."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        far = ~np.all(np.isfinite(fv), axis=0) | np.any(np.abs((fv - x_bar[:, None]) / sx[:, None]) > OVERFLOW_RANGES,
+                                                         axis=0)
+        return far | (np.abs(vals) > OVERFLOW_RANGES ** 2 * c)
+
+
 @check("sampled_strict_dissipativity", "1")
 def sampled_strict_dissipativity(ctx: CheckContext, seed: int = 0):
     """The paper's strict dissipation inequality (4b) on a deterministic Sobol sample of the box of Z
-    (the ``sample_box`` where Z is unbounded), storage ``S(x) = -λ̄ᵀx + ½ΔxᵀPΔx``; points where ℓ, f or h are undefined are counted and left out."""
+    (the ``sample_box`` where Z is unbounded), storage ``S(x) = -λ̄ᵀx + ½ΔxᵀPΔx``; points where ℓ, f or h are
+    undefined (NaN), or where the map overflowed (:func:`_blown_up`), are counted and left out, and the
+    worst finite sample is named."""
     from scipy.stats import qmc
 
     prob, ss, sc = ctx.prob, ctx.ss, ctx.lqa.scaling
@@ -307,20 +327,26 @@ def sampled_strict_dissipativity(ctx: CheckContext, seed: int = 0):
     from .noise import quiet
 
     with quiet():
-        vals, hv = (np.array(v) for v in ca.Function("rot", [z], [rot, prob.h(x, u)]).map(n)(Z.T))
+        vals, hv, fv = (np.array(v) for v in ca.Function("rot", [z], [rot, prob.h(x, u), fx]).map(n)(Z.T))
     vals = vals.reshape(-1)
     undefined = ~np.isfinite(vals) | (~np.all(np.isfinite(hv), axis=0) if prob.nh else False)
-    feas = ~undefined & (np.all(hv <= 1e-9, axis=0) if prob.nh else True)
+    overflow = ~undefined & _blown_up(fv, ss.x, sc.x, vals, sc.cost)
+    feas = ~undefined & ~overflow & (np.all(hv <= 1e-9, axis=0) if prob.nh else True)
     d2 = np.sum(((Z - zb) / sc.z) ** 2, axis=1)  # scaled distance: the ratio does not depend on units
     ratio = np.where(feas & (d2 > 1e-12), vals / sc.cost / np.maximum(d2, 1e-300), np.inf)
-    n_und = int(undefined.sum())
+    n_und, n_over = int(undefined.sum()), int(overflow.sum())
     note = f"; {n_und} sampled points where ℓ, f or h is undefined (NaN) were left out" if n_und else ""
+    if n_over:
+        note += (f"; {n_over} sampled points where the model's map overflowed (the successor f(z) more than "
+                 f"{OVERFLOW_RANGES:.0e} state ranges from x̄, or the rotated cost beyond {OVERFLOW_RANGES:.0e}² "
+                 "cost scales: an explicit integrator that blew up) were left out")
     if not np.isfinite(ratio).any():
-        return None, f"no sampled point of Z was usable{note}.", {"samples": 0, "undefined": n_und}
+        return None, f"no sampled point of Z was usable{note}.", {"samples": 0, "undefined": n_und,
+                                                                  "overflowed": n_over}
     i = int(np.argmin(ratio))
     worst = float(ratio[i])
-    data = {"samples": int(feas.sum()), "undefined": n_und, "min_ratio": worst, "worst_point": Z[i],
-            "worst_value": float(vals[i]), "storage_P": P}
+    data = {"samples": int(feas.sum()), "undefined": n_und, "overflowed": n_over, "min_ratio": worst,
+            "worst_point": Z[i], "worst_value": float(vals[i]), "storage_P": P}
     if worst > 0:
         return True, (f"on {int(feas.sum())} sampled points of Z the rotated cost ℓ - ℓ̄ + S(x) - S(f) is at "
                       f"least {worst:.3g}·|z - z̄|² (scaled units; storage -λ̄ᵀx + ½ΔxᵀPΔx){note}."), data
@@ -404,16 +430,20 @@ def _second_order_one(ctx: CheckContext, s: Scheme) -> dict:
             return {"defined": False, "outcome": "not computed", "reason": str(exc)}
     orders = {k: cmp.order[k] for k in ("x", "u", "lam")}
     out = {"defined": True, "order": orders, "radii": cmp.radii, "errors": cmp.errors, "excluded": cmp.excluded,
-           "failures": len(cmp.failures), "outcome": cmp.outcome, "outcomes": cmp.outcomes,
+           "failures": len(cmp.failures), "outcome": cmp.outcome, "described": cmp.describe(),
+           "outcomes": cmp.outcomes,
            "active_set_changed": cmp.active_set_changed}
     lam = "λ mod unobservable subspace" if s is Scheme.TERMINAL_EQUALITY else "λ"
     fmt = lambda k: (f"{orders[k]:.2f}" if np.isfinite(orders[k]) else cmp.outcomes[k])
     slopes = f"slopes x {fmt('x')}, u {fmt('u')}, {lam} {fmt('lam')}"
     changed = (f"; the active set changed at radii {vec(cmp.active_set_changed, 3)}, left out"
                if cmp.active_set_changed else "")
+    unique = "" if cmp.unique else (
+        f"; {cmp.describe()[len(cmp.outcome) + 2:-1]}: the LQ-OCP has other optimal points or multipliers, so "
+        "those differences are left out, and its KKT residual at the nonlinear solution is compared instead")
     text = {"exact": f"exact (largest scaled error {cmp.max_error:.2g}: the LQ-OCP is the model to solver accuracy)",
             "second order": slopes, "not second order": slopes,
-            "not computed": f"too few radii solved ({len(cmp.failures)} failed solves)"}[cmp.outcome]
+            "not computed": f"too few radii solved ({len(cmp.failures)} failed solves)"}[cmp.outcome] + unique
     holds = {"exact": True, "second order": True, "not second order": False, "not computed": None}[cmp.outcome]
     out.update(holds=holds, text=text + changed)
     return out
@@ -429,7 +459,7 @@ def lq_nl_second_order(ctx: CheckContext):
         if not d["defined"]:
             parts.append(f"({k}) not defined: {d['reason']}")
         else:
-            parts.append(f"({k}) {d['outcome']}: {d['text']}")
+            parts.append(f"({k}) {d.get('described', d['outcome'])}: {d['text']}")
     iii = per["iii"]
     holds = iii.get("holds") if iii["defined"] else None
     return holds, (f"N = {ctx.N}, LQ-vs-nonlinear errors as x̂ → x̄ per scheme — " + "; ".join(parts) + "."), \

@@ -39,7 +39,8 @@ class ClosedLoop(Result):
     failed_step : int or None
         Index of the OCP that failed.
     stopped_early : bool
-        The run stopped at a fixed point (``|x̂_{i+1} - x̂_i| <= fixed_point_tol``).
+        The run stopped at a fixed point (``max_j |x̂_{i+1,j} - x̂_{i,j}| / s_j <= fixed_point_tol``, ``s``
+        the states' scales).
     jumps : tuple of int
         With ``accelerate=True``: the indices ``j`` where ``x[j]`` is an
         extrapolated state (:mod:`lqempc.fixed_point`), not ``f(x[j-1], u[j-1])``.
@@ -99,7 +100,8 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
     method : str, optional
         Shorthand for ``options.method`` when ``solver`` is not given.
     fixed_point_tol : float or None
-        Stop early once ``|x̂_{i+1} - x̂_i|_∞ <= fixed_point_tol`` (a fixed point
+        Stop early once ``max_j |x̂_{i+1,j} - x̂_{i,j}| / s_j <= fixed_point_tol``, each state over its
+        scale ``s_j`` (:mod:`lqempc.scaling`: the same stop in any units; a fixed point
         of the closed loop); ``None`` always runs all steps.
     warm_start : bool or {"shift", "previous"}
         Warm-start each OCP from the previous solution (primal and dual):
@@ -184,10 +186,11 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
     failed, early = None, False
     plant = _plant(prob)
     acc = None
+    sx = state_scales(prob, ss)
     if accelerate and fixed_point_tol is not None:
         from .fixed_point import Steffensen
 
-        acc = Steffensen(prob.x_lb, prob.x_ub, fixed_point_tol)
+        acc = Steffensen(prob.x_lb, prob.x_ub, fixed_point_tol, scale=sx)
         acc.restart(x)
     for i in range(int(steps)):
         sol = solver.solve(x, warm_start=guess)
@@ -203,7 +206,7 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
         us.append(u.copy())
         xs.append(x_next)
         guess = _next_guess(sol, warm_start, s)
-        if fixed_point_tol is not None and np.max(np.abs(x_next - x)) <= fixed_point_tol:
+        if fixed_point_tol is not None and np.max(np.abs(x_next - x) / sx) <= fixed_point_tol:
             early = True
             x = x_next
             break
@@ -217,6 +220,16 @@ def simulate_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: int, *,
     return ClosedLoop(x=X, u=U, success=failed is None, deviation=float(np.linalg.norm(X[-1] - ss.x)),
                       statuses=tuple(statuses), solvers=tuple(solvers), failed_step=failed,
                       stopped_early=early, solve_times=np.array(times), scheme=s, N=N, jumps=tuple(jumps))
+
+
+def state_scales(prob: EconomicOCP, ss) -> np.ndarray:
+    """The states' scales (:mod:`lqempc.scaling`) in which a closed loop's fixed-point test is measured;
+    ones without a successful steady state."""
+    if ss is None or not getattr(ss, "success", False):
+        return np.ones(prob.nx)
+    from .lq import linearize
+
+    return linearize(prob, ss).scaling.x
 
 
 def _plant(prob: EconomicOCP):

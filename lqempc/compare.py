@@ -28,15 +28,19 @@ from .riccati import recursion_for, riccati_solution
 from .status import Status
 from .steady_state import SteadyState, default_steady_state
 from .systems import unobservable_subspace
+from .uniqueness import lq_kkt_error, lq_uniqueness
 
 __all__ = ["LQComparison", "compare_lq_nl", "default_directions", "fit_order", "reachable_directions",
            "classify_order", "OUTCOMES", "ERROR_FLOOR", "ORDER_THRESHOLD"]
 
 QUANTITIES = ("x", "u", "lam")
-#: the four outcomes of the comparison, per quantity and overall
+#: the four outcomes of the comparison, per quantity and overall; a quantity may also be "not unique"
 OUTCOMES = ("exact", "second order", "not second order", "not computed")
 #: scaled errors at or below this are solver accuracy (Ipopt tol 1e-10, Newton–Riccati 1e-9)
 ERROR_FLOOR = 1e-9
+#: the LQ-KKT residual of a nonlinear solution at or below this is solver accuracy: Ipopt's tol 1e-10 on its
+#: scaled NLP leaves residuals up to about 1.5e-9 in the LQ-OCP's scaled rows (the storage tanks' LP)
+KKT_FLOOR = 1e-8
 #: a fitted slope above this counts as second order
 ORDER_THRESHOLD = 1.7
 
@@ -53,7 +57,10 @@ class LQComparison(Result):
     errors : dict
         ``x``, ``u``, ``lam`` (and ``mu``) → array over radii of the worst (over
         directions that both problems solved) max-norm error over the whole
-        trajectory, in the model's units; NaN where no direction was solved.
+        trajectory, in the model's units; NaN where no direction was solved;
+        ``kkt``: the largest scaled KKT residual of the nonlinear solution in
+        the LQ-OCP (:func:`lqempc.uniqueness.lq_kkt_error`), zero iff it
+        solves the LQ-OCP, whether or not that solution is unique.
     scaled_errors : dict
         The same in the units-free coordinates of :mod:`lqempc.scaling`
         (states and inputs over their ranges, multipliers over the cost
@@ -62,10 +69,17 @@ class LQComparison(Result):
         Fitted log-log slope of each scaled error against ``r`` (NaN where
         the errors are at solver accuracy or too few radii were solved).
     outcomes : dict
-        Per quantity one of :data:`OUTCOMES`.
+        Per quantity (``x``, ``u``, ``lam``, ``mu``, ``kkt``) one of
+        :data:`OUTCOMES`, or ``"not unique"`` where the differences are the
+        LQ-OCP's own non-uniqueness (another optimal point or multiplier, see
+        :mod:`lqempc.uniqueness`), not approximation errors.
     outcome : str
-        Overall: ``"not computed"`` if any quantity is, ``"exact"`` if all are,
-        ``"not second order"`` if any is, else ``"second order"``.
+        Overall, over ``x``, ``u``, ``λ`` and ``kkt`` that are unique:
+        ``"not computed"`` if any is, ``"exact"`` if all are, ``"not second
+        order"`` if any is, else ``"second order"``; :meth:`describe` adds
+        what is not unique.
+    unique : bool
+        No quantity is ``"not unique"``.
     scheme : Scheme
     N : int
     directions : ndarray
@@ -91,7 +105,7 @@ class LQComparison(Result):
     >>> import lqempc as lq
     >>> c = lq.compare_lq_nl(lq.models.cstr(), 10, "iii")
     >>> c.radii.shape, sorted(c.errors), c.outcome
-    ((8,), ['lam', 'mu', 'u', 'x'], 'second order')
+    ((8,), ['kkt', 'lam', 'mu', 'u', 'x'], 'second order')
     """
 
     radii: np.ndarray
@@ -108,8 +122,15 @@ class LQComparison(Result):
     outcome: str = "not computed"
     active_set_changed: list = field(default_factory=list)
     scaled_errors: dict = field(default_factory=dict)
+    unique: bool = True
 
     _exclude = ("samples", "unobservable_basis")
+
+    def describe(self) -> str:
+        """The outcome with what is not unique: ``"exact (solution not unique)"``."""
+        what = [w for w, keys in (("solution", ("x", "u")), ("multipliers", ("lam", "mu")))
+                if any(self.outcomes.get(k) == "not unique" for k in keys)]
+        return self.outcome + (f" ({' and '.join(what)} not unique)" if what else "")
 
     def to_dataframe(self):
         """One row per (radius, direction) as a pandas ``DataFrame`` (:func:`lqempc.interop.frames.to_dataframe`)."""
@@ -119,9 +140,11 @@ class LQComparison(Result):
 
     @property
     def max_error(self) -> float:
-        """Largest scaled error of ``x``, ``u``, ``λ`` over the solved radii (NaN if none)."""
+        """Largest scaled error of ``x``, ``u``, ``λ`` and the LQ-KKT residual over the solved radii (NaN if
+        none); quantities that are not unique are left out."""
         e = self.scaled_errors or self.errors
-        vals = [float(np.nanmax(e[k])) for k in QUANTITIES if k in e and np.isfinite(e[k]).any()]
+        vals = [float(np.nanmax(e[k])) for k in QUANTITIES + ("kkt",) if k in e and np.isfinite(e[k]).any()
+                and self.outcomes.get(k) != "not unique"]
         return max(vals) if vals else float("nan")
 
 
@@ -208,7 +231,9 @@ def classify_order(radii: np.ndarray, errors: np.ndarray, floor: float = ERROR_F
 
 
 def _overall(outcomes: dict) -> str:
-    vals = [outcomes[k] for k in QUANTITIES]
+    """The overall outcome over ``x``, ``u``, ``λ`` and the LQ-KKT error of the nonlinear point; quantities
+    that are not unique do not take part (the LQ-KKT error is defined whatever the uniqueness)."""
+    vals = [outcomes[k] for k in QUANTITIES + ("kkt",) if k in outcomes and outcomes[k] != "not unique"]
     if "not computed" in vals:
         return "not computed"
     if all(v == "exact" for v in vals):
@@ -383,7 +408,7 @@ class _Sweep:
     def __init__(self, prob, ss, lqa, sc, nl, lq_side, s, proj, proj_raw):
         self.prob, self.ss, self.lqa, self.sc, self.nl, self.lq, self.s = prob, ss, lqa, sc, nl, lq_side, s
         self.proj, self.proj_raw = proj, proj_raw
-        self.keys = QUANTITIES + ("mu",) + (("lam_raw",) if proj is not None else ())
+        self.keys = QUANTITIES + ("mu", "kkt") + (("lam_raw",) if proj is not None else ())
         self.failures, self.samples = [], []
 
     def direction(self, j: int, d: np.ndarray, radii: np.ndarray) -> None:
@@ -423,11 +448,23 @@ class _Sweep:
         for i, r, d, a, b in rows:
             e = _errors(a, b, np.ones(lqa.nx), np.ones(lqa.nu), np.ones(sc.rows.size), 1.0, self.proj_raw)
             es = _errors(a, b, sc.x, sc.u, sc.rows, sc.cost, self.proj)
+            e["kkt"] = es["kkt"] = lq_kkt_error(lqa, a, self.s, self.ss.x + r * sc.x * d, prob=self.prob)
             changed = bool(np.any(_active_pattern(a, lqa, sc.cost, sc.rows) != ref))
             self.samples.append({"radius": float(r), "direction": d.tolist(), "order": (i, j),
                                  "active_set_changed": changed, "solvers": [a.solver, b.solver],
+                                 "unique_primal": True if self.lq.fast else None, "unique_dual": None, "_lq": b,
                                  **{k: float(v) for k, v in e.items()},
                                  **{f"scaled_{k}": float(v) for k, v in es.items()}})
+
+    def _decide_uniqueness(self, changed) -> None:
+        """The exact uniqueness test (:func:`lqempc.uniqueness.lq_uniqueness`) of every compared sample
+        whose LQ solution is not known to be unique; run only where some error is large."""
+        for row in self.samples:
+            if row["radius"] in changed or None not in (row["unique_primal"], row["unique_dual"]):
+                continue
+            u = lq_uniqueness(self.lqa, row["_lq"], self.s)
+            row["unique_primal"] = u.primal if row["unique_primal"] is None else row["unique_primal"]
+            row["unique_dual"] = u.dual
 
     def result(self, radii, N, D, excluded, V) -> LQComparison:
         changed = sorted({row["radius"] for row in self.samples if row["active_set_changed"]}, reverse=True)
@@ -435,13 +472,46 @@ class _Sweep:
         scaled = _worst(self.samples, self.keys, radii, "scaled_", changed)
         for rows in (self.failures, self.samples):  # radius by radius
             rows.sort(key=lambda row: row.pop("order"))
-        cls = {k: classify_order(radii, scaled[k]) for k in self.keys}
-        outcomes = {k: v[0] for k, v in cls.items()}
-        order = {k: v[1] if np.isfinite(v[1]) else fit_order(radii, scaled[k]) for k, v in cls.items()}
+        outcomes, order = {}, {}
+        for k in self.keys:
+            outcomes[k], order[k] = classify_order(radii, scaled[k], KKT_FLOOR if k == "kkt" else ERROR_FLOOR)
+        kkt_exact = outcomes["kkt"] == "exact"
+        for k in _UNIQUE_FLAG:
+            if k not in outcomes or outcomes[k] == "exact":
+                continue
+            if kkt_exact:  # the nonlinear point solves the LQ-OCP: the difference is another solution
+                outcomes[k], order[k] = "not unique", float("nan")
+                continue
+            if outcomes[k] == "second order":
+                continue  # the errors of every sample, the non-unique ones included, are small
+            self._decide_uniqueness(changed)
+            errors[k] = _worst(self.samples, (k,), radii, "", changed, unique_only=True)[k]
+            scaled[k] = _worst(self.samples, (k,), radii, "scaled_", changed, unique_only=True)[k]
+            if _some_not_unique(self.samples, k, changed):
+                outcomes[k], order[k] = classify_order(radii, scaled[k])
+                if not np.isfinite(scaled[k]).any():
+                    outcomes[k] = "not unique"
+        for row in self.samples:
+            row.pop("_lq")
+        order = {k: v if np.isfinite(v) else fit_order(radii, scaled[k], KKT_FLOOR if k == "kkt" else ERROR_FLOOR)
+                 for k, v in order.items()}
+        order = {k: float("nan") if outcomes[k] == "not unique" else v for k, v in order.items()}
+        unique = "not unique" not in outcomes.values()
         return LQComparison(radii=radii, errors=errors, order=order, scheme=self.s, N=N, directions=D,
                             failures=self.failures, samples=self.samples, excluded=excluded,
                             unobservable_basis=V, outcomes=outcomes, outcome=_overall(outcomes),
-                            active_set_changed=changed, scaled_errors=scaled)
+                            active_set_changed=changed, scaled_errors=scaled, unique=unique)
+
+
+#: the uniqueness flag of each compared quantity's samples
+_UNIQUE_FLAG = {"x": "unique_primal", "u": "unique_primal", "lam": "unique_dual", "mu": "unique_dual",
+                "lam_raw": "unique_dual"}
+
+
+def _some_not_unique(samples: list, k: str, changed) -> bool:
+    """Some compared sample's LQ solution is not unique in ``k`` (primal or multipliers; None, not
+    decided, counts as unique)."""
+    return any(row[_UNIQUE_FLAG[k]] is False for row in samples if row["radius"] not in changed)
 
 
 def _errors(a, b, sx, su, rows, c, proj) -> dict:
@@ -454,8 +524,10 @@ def _errors(a, b, sx, su, rows, c, proj) -> dict:
         e["lam"] = np.abs(dlam @ proj.T).max()
     return e
 
-def _worst(samples: list, keys: tuple, radii, prefix: str, changed) -> dict:
-    """Per radius, the worst error of each quantity over the samples whose active set did not change."""
+def _worst(samples: list, keys: tuple, radii, prefix: str, changed, unique_only: bool = False) -> dict:
+    """Per radius, the worst error of each quantity over the samples whose active set did not change and,
+    with ``unique_only``, whose LQ solution is unique in that quantity (primal for ``x``, ``u``;
+    multipliers for ``λ``, ``μ``)."""
     errors = {k: np.full(radii.size, np.nan) for k in keys}
     radius_index = {float(r): i for i, r in enumerate(radii)}
     for row in samples:
@@ -463,6 +535,8 @@ def _worst(samples: list, keys: tuple, radii, prefix: str, changed) -> dict:
             continue
         i = radius_index[row["radius"]]
         for k in keys:
+            if unique_only and row.get(_UNIQUE_FLAG.get(k, ""), True) is False:
+                continue
             v = row[prefix + k]
             errors[k][i] = v if np.isnan(errors[k][i]) else max(errors[k][i], v)
     return errors

@@ -24,8 +24,10 @@ first of three exact reformulations that applies, and verifies it:
    active at every stage of it; :class:`lqempc.qp.LQOCPSolver` checks this
    after each solve and reports ``success=False`` otherwise.
 
-Only LQ-OCPs that none of these convexify are refused, with the reduced
-Hessian eigenvalue as evidence.
+A positive semidefinite ``W`` (a convex cost, or a linear one: an LP at every
+horizon) needs none of them: it is the rotation with ``P = 0``.  Only LQ-OCPs
+that none of these convexify are refused, with the reduced Hessian eigenvalue
+as evidence.
 """
 
 from __future__ import annotations
@@ -217,6 +219,9 @@ def convexify(lqa: LQApproximation, N: int, scheme: "Scheme | str",
     N, scheme = check_horizon(N), as_scheme(scheme)
     conv = lq_ocp_convexity(lqa, N, scheme, eigenvalue=False)  # the evidence only when it is needed
     zero = np.zeros((lqa.nx, lqa.nx))
+    if _psd(lqa.W, PSD_RTOL * _scale(lqa)):  # a linear cost (an LP), or a convex one: nothing to rotate
+        return Convexification("rotation", zero, 0.0, 0.0, 0.0, (), conv, None,
+                               "W is positive semidefinite: a convex QP as it stands (P = 0)")
     st = _rotation(lqa, scheme, storage)
     if st is not None:
         return Convexification("rotation", st.P, 0.0, 0.0, 0.0, (), conv, st,

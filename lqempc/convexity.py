@@ -20,6 +20,7 @@ import scipy.sparse as sp
 from .lq import LQApproximation
 from .problem import Scheme, as_scheme, check_horizon
 from .results import Result
+from .wording import plural
 from .riccati import recursion_for
 
 __all__ = ["Convexity", "lq_ocp_convexity", "equality_qp_data", "dense_reduced_hessian", "DENSE_LIMIT"]
@@ -51,6 +52,11 @@ class Convexity(Result):
         variables (``None`` above).
     feasible_everywhere : bool
         Scheme (i): ``x_N = x̄`` reachable to first order from every ``x̂``.
+    n_coupled : int
+        Zero pivots coupled to the earlier stages (a singular OCP, ``R = 0``):
+        each is one negative and one positive eigenvalue of the reduced
+        Hessian although no pivot is negative
+        (:class:`lqempc.riccati.RiccatiResult`).
 
     Examples
     --------
@@ -71,12 +77,17 @@ class Convexity(Result):
     min_pivot: float
     min_eigenvalue: Optional[float]
     feasible_everywhere: bool = True
+    n_coupled: int = 0
 
     def evidence(self) -> str:
         """``"reduced Hessian eigenvalue -0.31"`` (or the Riccati pivot when not computed)."""
         if self.min_eigenvalue is not None:
+            if self.convex and self.min_eigenvalue < 0:  # round-off of a zero eigenvalue, counted as zero
+                return f"reduced Hessian eigenvalue {self.min_eigenvalue:.1g}, zero to round-off"
             return f"reduced Hessian eigenvalue {self.min_eigenvalue:.3g}"
-        return f"Riccati pivot {self.min_pivot:.3g}, {self.n_negative} negative eigenvalues"
+        coupled = (f"; {plural(self.n_coupled, 'zero pivot')} coupled to the earlier stages, each a negative "
+                   "and a positive eigenvalue" if self.n_coupled else "")
+        return f"Riccati pivot {self.min_pivot:.3g}, {plural(self.n_negative, 'negative eigenvalue')}{coupled}"
 
     def describe(self) -> str:
         word = ("strictly convex" if self.strictly_convex else
@@ -108,7 +119,13 @@ def lq_ocp_convexity(lqa: LQApproximation, N: int, scheme, *, eigenvalue: bool =
     :math:`Z^\top H Z \succ 0` for a basis :math:`Z` of :math:`\mathcal N`.
     The verdict is the inertia of the block :math:`LDL^\top` factorisation of
     this reduced Hessian that the Riccati recursion performs stage by stage
-    (:func:`lqempc.riccati_recursion`), in :math:`O(N(n_x+n_u)^3)`.
+    (:func:`lqempc.riccati_recursion`), in :math:`O(N(n_x+n_u)^3)`, counted
+    exactly also through singular pivots (Gould's theorem, see there).  It
+    runs on the scaled data (:meth:`LQApproximation.scaled`): a diagonal
+    change of units is a congruence of the reduced Hessian, which keeps its
+    inertia, so the verdict does not depend on units while its zero
+    tolerance is relative to a units-free ``‖W‖``.  ``min_eigenvalue`` is in
+    the units of ``lqa``.
 
     Examples
     --------
@@ -120,7 +137,7 @@ def lq_ocp_convexity(lqa: LQApproximation, N: int, scheme, *, eigenvalue: bool =
     """
     N = check_horizon(N)
     s = as_scheme(scheme)
-    rr = recursion_for(lqa, N, s)
+    rr = recursion_for(lqa.scaled(), N, s)  # inertia is invariant under the scaling's congruence
     n_var = (N + 1) * lqa.nx + N * lqa.nu
     ev = None
     if eigenvalue and n_var <= DENSE_LIMIT:
@@ -128,7 +145,7 @@ def lq_ocp_convexity(lqa: LQApproximation, N: int, scheme, *, eigenvalue: bool =
         ev = float(np.linalg.eigvalsh(red).min()) if red.size else float("inf")
     return Convexity(scheme=s, N=N, strictly_convex=rr.strictly_convex, convex=rr.n_negative == 0,
                      n_negative=rr.n_negative, n_zero=rr.n_zero, dim=rr.dim, min_pivot=rr.min_pivot,
-                     min_eigenvalue=ev, feasible_everywhere=rr.feasible_everywhere)
+                     min_eigenvalue=ev, feasible_everywhere=rr.feasible_everywhere, n_coupled=rr.n_coupled)
 
 
 def equality_qp_data(lqa: LQApproximation, N: int, scheme) -> tuple:

@@ -18,6 +18,13 @@ __all__ = ["euler_lagrange_residuals", "max_residual"]
 
 
 def _derivative_function(prob: EconomicOCP) -> ca.Function:
+    """``(x, u) ↦ f, f_x, f_u, ℓ_x, ℓ_u, g, g_x, g_u``, built once per model (:mod:`lqempc.cache`)."""
+    from .cache import cached
+
+    return cached(prob, "NCOFunction", lambda: _build_derivative_function(prob), "NCOFunction")
+
+
+def _build_derivative_function(prob: EconomicOCP) -> ca.Function:
     x = ca.SX.sym("x", prob.nx)
     u = ca.SX.sym("u", prob.nu)
     f = prob.f(x, u)

@@ -108,16 +108,24 @@ class Steffensen:
     (True, True)
     """
 
-    def __init__(self, lo: np.ndarray, hi: np.ndarray, tol: float):
-        self.lo, self.hi, self.tol = np.asarray(lo, float), np.asarray(hi, float), float(tol)
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, tol: float, scale: Optional[np.ndarray] = None):
+        self.scale = np.ones(np.size(lo)) if scale is None else np.asarray(scale, float)
+        # the states are kept over their scales: the fits, norms and the tolerance are units-free
+        with np.errstate(invalid="ignore"):
+            self.lo, self.hi = np.asarray(lo, float) / self.scale, np.asarray(hi, float) / self.scale
+        self.tol = float(tol)
         self._states: list = []
         self.jumps = 0
 
     def restart(self, x: np.ndarray) -> None:
-        self._states = [np.array(x, float)]
+        self._states = [np.array(x, float) / self.scale]
 
     def propose(self, x: np.ndarray) -> Optional[np.ndarray]:
         """Record the next state of the loop; the extrapolated state, or None."""
+        b = self._propose(np.asarray(x, float) / self.scale)
+        return None if b is None else b * self.scale
+
+    def _propose(self, x: np.ndarray) -> Optional[np.ndarray]:
         kmax = min(x.size, MAX_MODES)
         self._states = (self._states + [np.array(x, float)])[-(kmax + 3):]
         X = np.array(self._states)
@@ -133,7 +141,7 @@ class Steffensen:
             if not (np.all(np.isfinite(b)) and np.all(b >= self.lo) and np.all(b <= self.hi)):
                 return None
             self.jumps += 1
-            self.restart(b)
+            self._states = [b]
             return b
         return None
 

@@ -19,7 +19,7 @@ from .steady_state import SteadyState, default_steady_state
 
 __all__ = ["MinTimeSolver", "min_time_horizon", "min_time_map", "min_time_maps", "phase1_nlp", "min_time_solver", "MinTimeResult", "DEFAULT_TOL"]
 
-#: default reachability tolerance on |x_N - x̄|_∞
+#: default reachability tolerance on max_i |x_N,i - x̄_i| / s_i (each state over its scale, :mod:`lqempc.scaling`)
 DEFAULT_TOL = 1e-6
 
 
@@ -32,7 +32,8 @@ class MinTimeResult(Result):
     N : int or None
         Smallest ``N <= N_max`` with ``d(N) <= tol``.
     distances : dict
-        ``{N: d(N)}`` for every horizon solved, ``d(N) = min |x_N - x̄|_∞``.
+        ``{N: d(N)}`` for every horizon solved, ``d(N) = min max_i |x_N,i - x̄_i| / s_i``
+        with ``s`` the states' scales (:mod:`lqempc.scaling`): units-free.
     tol : float
     statuses : dict
         Ipopt status per horizon.
@@ -57,7 +58,7 @@ class MinTimeResult(Result):
 
 
 class MinTimeSolver:
-    r"""Phase-1 problems ``d(N) = min |x_N - x̄|_∞`` subject to the dynamics and path constraints.
+    r"""Phase-1 problems ``d(N) = min max_i |x_N,i - x̄_i| / s_i`` subject to the dynamics and path constraints.
 
     Parameters
     ----------
@@ -74,11 +75,16 @@ class MinTimeSolver:
     feasible point of an infeasible one), lqempc solves the always-feasible
     phase-1 problem
 
-    .. math:: d(N) = \min_{x,u,t}\; t \quad\text{s.t.}\quad -t \le x_N - \bar x \le t,\;
+    .. math:: d(N) = \min_{x,u,t}\; t \quad\text{s.t.}\quad -t\,s \le x_N - \bar x \le t\,s,\;
               x_{k+1} = f(x_k,u_k),\; g(x_k,u_k) \le 0,
 
     whose optimal value is a distance, and declares :math:`\bar x` reachable
-    in :math:`N` steps when :math:`d(N) \le` ``tol``.  Exact reachability is
+    in :math:`N` steps when :math:`d(N) \le` ``tol``.  The distance is
+    measured in each state's scale :math:`s_i` (:mod:`lqempc.scaling`, its
+    range), and the NLP is written in the scaled variables
+    :math:`(x - \bar x)/s_x`, :math:`(u - \bar u)/s_u` with its dynamics rows
+    over :math:`s_x`: the same NLP, the same Ipopt iterates and the same
+    verdict whatever units the model is written in.  Exact reachability is
     monotone in :math:`N` (stay at :math:`\bar x` with :math:`\bar u`); within
     a tolerance it is monotone too whenever
     :math:`|f(x, \bar u) - \bar x|_\infty \le |x - \bar x|_\infty` near
@@ -131,8 +137,18 @@ class MinTimeSolver:
         """The phase-1 NLP of horizon ``N``, built once per solver object (:mod:`lqempc.cache`)."""
         from .cache import cached, make_key
 
-        return cached(self, make_key("MinTimeNLP", N=N), lambda: phase1_nlp(self.prob, self.ss.x, N, self._opts),
+        return cached(self, make_key("MinTimeNLP", N=N),
+                      lambda: phase1_nlp(self.prob, self.ss.x, N, self._opts, self.scales, self.ss.u),
                       "MinTimeNLP")
+
+    @cached_property
+    def scales(self) -> tuple:
+        """``(s_x, s_u, s_h)``: the states', inputs' and path rows' scales (:mod:`lqempc.scaling`); the
+        distance is measured in the first."""
+        from .lq import linearize
+
+        sc = linearize(self.prob, self.ss).scaling
+        return sc.x.copy(), sc.u.copy(), sc.rows[2 * (self.prob.nx + self.prob.nu):].copy()
 
     def _simulator(self, N: int) -> ca.Function:
         """``(x0, U) -> (x_1 .. x_N)``: ``f`` applied ``N`` times (a ``mapaccum``: the same arithmetic as
@@ -145,18 +161,21 @@ class MinTimeSolver:
         """``d(N)`` from ``x0`` and Ipopt's status (``inf`` when the solve fails)."""
         S, lbx, ubx, lbg, ubg = self._solver(N)
         prob, ss = self.prob, self.ss
-        X0 = np.tile(ss.x, (N + 1, 1)); X0[0] = x0
-        w0 = np.concatenate([X0.reshape(-1), np.tile(ss.u, N), [np.max(np.abs(x0 - ss.x))]])
+        sx, su, _ = self.scales
+        x0 = np.asarray(x0, float)
+        X0 = np.zeros((N + 1, prob.nx)); X0[0] = (x0 - ss.x) / sx
+        w0 = np.concatenate([X0.reshape(-1), np.zeros(N * prob.nu), [np.max(np.abs(X0[0]))]])
         with quiet_solvers():
-            res = S(x0=w0, p=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            res = S(x0=w0, p=X0[0], lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         st = S.stats()
         w = np.asarray(res["x"]).reshape(-1)
         if not st["success"] and st["return_status"] != "Solved_To_Acceptable_Level":
             return float("inf"), st["return_status"]
         # the distance attained by re-simulating the returned inputs from x0 (not the slack), in one call
-        U = w[(N + 1) * prob.nx:(N + 1) * prob.nx + N * prob.nu].reshape(N, prob.nu)
-        x = np.asarray(self._simulator(N)(np.asarray(x0, float), U.T), float)[:, -1]
-        d = max(float(np.max(np.abs(x - ss.x))), 0.0)
+        U = ss.u + su * w[(N + 1) * prob.nx:(N + 1) * prob.nx + N * prob.nu].reshape(N, prob.nu)
+        U = np.clip(U, prob.u_lb, prob.u_ub)  # the scaled bounds, unscaled: round-off only
+        x = np.asarray(self._simulator(N)(x0, U.T), float)[:, -1]
+        d = max(float(np.max(np.abs(x - ss.x) / sx)), 0.0)
         return d, st["return_status"]
 
     def min_time(self, x0, N_max: int = 30, tol: float = DEFAULT_TOL) -> MinTimeResult:
@@ -176,9 +195,10 @@ class MinTimeSolver:
             if not (tol > 0 and np.isfinite(tol)):
                 raise ModelError(f"tol must be a positive number, got {tol!r}")
         dist, stat = {}, {}
-        cert, d0 = self.certificate, float(np.max(np.abs(x0 - self.ss.x)))
+        cert, d0 = self.certificate, float(np.max(np.abs(x0 - self.ss.x) / self.scales[0]))
         return [_bisect(lambda N: self.distance(x0, N), d0, N_max, tol, dist, stat,
-                        cert.first_horizon(x0, tol, N_max, self.ss.x) if cert.planes and d0 > tol else 0)
+                        cert.first_horizon(x0, tol, N_max, self.ss.x, self.scales[0]) if cert.planes and d0 > tol
+                        else 0)
                 for tol in tols]
 
 
@@ -231,28 +251,41 @@ def _bisect(distance, d0: float, N_max: int, tol: float, dist: dict, stat: dict,
     return result(hi)
 
 
-def phase1_nlp(prob: EconomicOCP, x_bar: np.ndarray, N: int, ipopt: dict) -> tuple:
-    """The phase-1 NLP of :class:`MinTimeSolver` for horizon ``N``: the Ipopt solver and its bounds."""
-    nx, nh = prob.nx, prob.nh
-    X = ca.SX.sym("X", nx, N + 1)
-    U = ca.SX.sym("U", prob.nu, N)
+def phase1_nlp(prob: EconomicOCP, x_bar: np.ndarray, N: int, ipopt: dict, scales=None, u_bar=None) -> tuple:
+    """The phase-1 NLP of :class:`MinTimeSolver` for horizon ``N``: the Ipopt solver and its bounds.
+
+    In the scaled variables ``x̃ = (x - x̄)/s_x``, ``ũ = (u - ū)/s_u`` (``scales = (s_x, s_u, s_h)``; ones
+    and ``ū = 0`` by default), with the dynamics rows over ``s_x`` and the path rows over ``s_h``; its
+    parameter is the scaled initial state ``x̃_0``.
+    """
+    nx, nu, nh = prob.nx, prob.nu, prob.nh
+    sx, su, sh = ((np.ones(nx), np.ones(nu), np.ones(nh)) if scales is None else
+                  tuple(np.asarray(v, float) for v in scales))
+    ub_ = np.zeros(nu) if u_bar is None else np.asarray(u_bar, float)
+    Xs = ca.SX.sym("X", nx, N + 1)
+    Us = ca.SX.sym("U", nu, N)
     t = ca.SX.sym("t")
     xhat = ca.SX.sym("xhat", nx)
-    g = [xhat - X[:, 0]]
+    X = ca.DM(x_bar) + ca.diag(ca.DM(sx)) @ Xs
+    U = ca.DM(ub_) + ca.diag(ca.DM(su)) @ Us
+    g = [xhat - Xs[:, 0]]
     for k in range(N):
-        g.append(prob.f(X[:, k], U[:, k]) - X[:, k + 1])
-    hs = [prob.h(X[:, k], U[:, k]) for k in range(N)]
-    e = X[:, N] - x_bar
+        g.append((prob.f(X[:, k], U[:, k]) - X[:, k + 1]) / ca.DM(sx))
+    hs = [prob.h(X[:, k], U[:, k]) / ca.DM(sh) for k in range(N)] if nh else []
+    e = Xs[:, N]
     g += [e - t, -e - t] + hs
-    w = ca.vertcat(ca.vec(X), ca.vec(U), t)
+    w = ca.vertcat(ca.vec(Xs), ca.vec(Us), t)
     nlp = {"x": w, "p": xhat, "f": t, "g": ca.vertcat(*g)}
     S = ca.nlpsol(f"mintime_{N}", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, "error_on_fail": False})
     n_eq = nx * (N + 1)
     lbg = np.concatenate([np.zeros(n_eq), np.full(2 * nx + N * nh, -np.inf)])
     ubg = np.zeros(n_eq + 2 * nx + N * nh)
     inf = np.full(nx, np.inf)
-    lbx = np.concatenate([np.concatenate([-inf] + [prob.x_lb] * N), np.tile(prob.u_lb, N), [0.0]])
-    ubx = np.concatenate([np.concatenate([inf] + [prob.x_ub] * N), np.tile(prob.u_ub, N), [np.inf]])
+    with np.errstate(invalid="ignore"):  # infinite bounds stay infinite
+        xl, xu = (prob.x_lb - x_bar) / sx, (prob.x_ub - x_bar) / sx
+        ul, uu = (prob.u_lb - ub_) / su, (prob.u_ub - ub_) / su
+    lbx = np.concatenate([np.concatenate([-inf] + [xl] * N), np.tile(ul, N), [0.0]])
+    ubx = np.concatenate([np.concatenate([inf] + [xu] * N), np.tile(uu, N), [np.inf]])
     return S, lbx, ubx, lbg, ubg
 
 
@@ -270,8 +303,9 @@ def min_time_horizon(prob: EconomicOCP, x0, N_max: int = 30, *, steady_state: Op
         Largest horizon tried; ``None`` is returned when ``d(N_max) > tol``.
     steady_state : SteadyState, optional
     tol : float
-        ``x̄`` counts as reached when ``|x_N - x̄|_∞ <= tol`` along the
-        re-simulated phase-1 trajectory.
+        ``x̄`` counts as reached when ``max_i |x_N,i - x̄_i| / s_i <= tol``
+        (each state over its scale, :mod:`lqempc.scaling`: the same horizon
+        in any units) along the re-simulated phase-1 trajectory.
     solver : MinTimeSolver, optional
         Reuse its cached NLPs across initial states.
     options : MinTimeOptions, optional

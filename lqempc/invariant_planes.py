@@ -65,8 +65,13 @@ class InvariantPlane(Result):
     box: tuple = ()
     _exclude = ("w_exact", "c_exact", "box")
 
-    def lower_bound(self, x0, N: int, x_bar) -> float:
-        r"""A lower bound on :math:`\min |x_N - \bar x|_\infty` over every admissible input sequence (0 if none)."""
+    def lower_bound(self, x0, N: int, x_bar, scale=None) -> float:
+        r"""A lower bound on :math:`\min \max_i |x_{N,i} - \bar x_i| / s_i` over every admissible input
+        sequence (0 if none); ``scale`` :math:`s` defaults to ones (the max norm).
+
+        From :math:`|w^\top (x_N - \bar x)| \ge |t_0| q^N - |w^\top \bar x - c|` and
+        :math:`|w^\top \Delta| \le \sum_i |w_i| s_i \max_i |\Delta_i| / s_i`.
+        """
         from mpmath import iv
 
         lo, hi = self.box
@@ -76,25 +81,26 @@ class InvariantPlane(Result):
         t0 = abs(sum(wi * Fraction(float(xi)) for wi, xi in zip(self.w_exact, x0)) - self.c_exact)
         off = abs(sum(wi * Fraction(float(xi)) for wi, xi in zip(self.w_exact, x_bar)) - self.c_exact)
         q = min(abs(self.rate[0]), abs(self.rate[1]))
-        w1 = sum(abs(wi) for wi in self.w_exact)
+        sc = [Fraction(1)] * len(self.w_exact) if scale is None else [Fraction(float(v)) for v in scale]
+        w1 = sum(abs(wi) * si for wi, si in zip(self.w_exact, sc))
         b = (as_interval(t0) * iv.mpf(q) ** int(N) - as_interval(off)) / as_interval(w1)
         return max(float(b.a), 0.0)
 
-    def first_horizon(self, x0, tol: float, N_max: int, x_bar) -> int:
+    def first_horizon(self, x0, tol: float, N_max: int, x_bar, scale=None) -> int:
         """The smallest ``N <= N_max`` whose :meth:`lower_bound` is not above ``tol`` (``N_max + 1`` if none).
 
         The bound decreases geometrically in ``N`` (or not at all when
         ``|q| >= 1``): a guess from logarithms, confirmed by the bound itself.
         """
         def excluded(N):
-            return self.lower_bound(x0, N, x_bar) > tol
+            return self.lower_bound(x0, N, x_bar, scale) > tol
 
         q = min(abs(self.rate[0]), abs(self.rate[1]))
         if not excluded(0):
             return 0
         if q >= 1.0:
             return N_max + 1
-        b0 = self.lower_bound(x0, 0, x_bar)
+        b0 = self.lower_bound(x0, 0, x_bar, scale)
         N = int(np.clip(np.floor(np.log(tol / b0) / np.log(q)), 0, N_max + 1))
         while N > 0 and not excluded(N - 1):
             N -= 1
@@ -125,9 +131,9 @@ class InvariantPlanes(Result):
         """The largest of the planes' lower bounds on the distance to ``x̄`` after ``N`` steps."""
         return max([p.lower_bound(x0, N, x_bar) for p in self.planes], default=0.0)
 
-    def first_horizon(self, x0, tol: float, N_max: int, x_bar) -> int:
+    def first_horizon(self, x0, tol: float, N_max: int, x_bar, scale=None) -> int:
         """The smallest ``N <= N_max`` not excluded (``lower_bound > tol`` excludes), ``N_max + 1`` if none is left."""
-        return max([p.first_horizon(x0, tol, N_max, x_bar) for p in self.planes], default=0)
+        return max([p.first_horizon(x0, tol, N_max, x_bar, scale) for p in self.planes], default=0)
 
 
 def invariant_planes(prob: EconomicOCP, steady_state) -> InvariantPlanes:

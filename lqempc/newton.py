@@ -150,7 +150,11 @@ class RiccatiNewton:
         Its ``λ̄`` is the terminal gradient of scheme (iii).
     tol : float
         Infinity-norm tolerance on the gaps, the working-set rows and the
-        Lagrangian's gradient.
+        Lagrangian's gradient, units-free (:func:`kkt_residuals`: each over
+        its scale, :mod:`lqempc.scaling`); also the threshold of a scaled
+        multiplier that counts as zero.  1e-10 of each range, so that a
+        closed loop's fixed-point test (1e-10 of each range a step) can tell
+        convergence from the solves' accuracy.
     max_iter : int
         Newton steps per working set.
     max_changes : int
@@ -180,13 +184,14 @@ class RiccatiNewton:
     """
 
     def __init__(self, prob: EconomicOCP, N: int, scheme: Scheme, steady_state: SteadyState,
-                 *, tol: float = 1e-9, max_iter: int = 10, max_changes: int = 8):
+                 *, tol: float = 1e-10, max_iter: int = 10, max_changes: int = 8):
         self.prob, self.N, self.scheme, self.ss = prob, N, scheme, steady_state
         self.tol, self.max_iter, self.max_changes = tol, max_iter, max_changes
         self.stages = StageModel(prob, N)
         self.rows = self.stages.rows
         self.qN = steady_state.lam.copy() if scheme is Scheme.LINEAR_PENALTY else np.zeros(prob.nx)
         self.row_scale = row_scales(prob, steady_state, self.stages)
+        self.sx, self.sz, self.cost_scale = units(prob, steady_state)
         self._rows_step = None
         self._fused = None if FusedIteration.applies(self) else False
         self._fused_rows: dict = {}
@@ -220,13 +225,19 @@ class RiccatiNewton:
 
     @property
     def tol_g(self) -> float:
-        """How far a row may exceed 0 and still hold: ``tol`` relative to the steady state's size."""
-        return self.tol * max(1.0, float(np.max(np.abs(np.concatenate([self.ss.x, self.ss.u])))))
+        """How far a scaled row (its value over its scale, :mod:`lqempc.scaling`) may exceed 0 and still
+        hold."""
+        return self.tol
 
-    def tol_mu(self, grad_max: float, lam: np.ndarray) -> float:
-        """Below which a working-set multiplier counts as zero: ``tol`` relative to the cost gradient's
-        largest entry ``grad_max`` and the adjoints'."""
-        return self.tol * max(1.0, grad_max, float(np.abs(lam).max()))
+    @property
+    def tol_mu(self) -> float:
+        """Below which a scaled working-set multiplier (``μ_j s_j / c``: row scale over cost scale) counts
+        as zero."""
+        return self.tol
+
+    def scaled_mu(self, mu: np.ndarray) -> np.ndarray:
+        """``μ_j s_j / c`` at every stage: the multipliers in units-free terms."""
+        return mu * (self.row_scale / self.cost_scale)
 
     def _rows_handed_over(self, W: np.ndarray) -> None:
         """A fused start on ``W`` that gave no result: after three in a row, that working set keeps the stepwise
@@ -296,16 +307,15 @@ class RiccatiNewton:
                 return NewtonResult(False, r[0], X, U, lam, float("nan"), total + r[1], nu)
             X, U, lam, mu, nu, st, its = r
             total += its
-            tol_mu = self.tol_mu(float(np.abs(st.G).max()), lam)
-            g = st.g.copy()
+            g = st.g / self.row_scale
             g[N, 2 * self.prob.nx:] = -np.inf  # rows of the auxiliary u_N are checked apart
-            if update_working_set(W, mu, g, tol_mu, self.tol_g):
+            if update_working_set(W, self.scaled_mu(mu), g, self.tol_mu, self.tol_g):
                 mu_h = mu[:N, ng - self.prob.nh:].copy()
                 mu = np.where(W, mu, 0.0)
                 # the iterate is unchanged: its stage data stand unless a dropped row of h changes the Hessian
                 st0 = st if np.array_equal(mu_h, mu[:N, ng - self.prob.nh:]) else None
                 continue
-            return converged(self, x0, X, U, lam, mu, nu, uN, W, st, total, tol_mu)
+            return converged(self, x0, X, U, lam, mu, nu, uN, W, st, total)
         return NewtonResult(False, "working set did not settle", X, U, lam, float("nan"), total, nu)
 
     def _newton(self, x0, X, U, lam, mu, nu, uN, W, st0: Optional[Stages] = None, first: int = 0):
@@ -348,11 +358,14 @@ def newton_step(nw: "RiccatiNewton", x0, X, st: Stages, W):
 
 
 def kkt_residuals(nw: "RiccatiNewton", x0, X, lam, mu, nu, st: Stages, W) -> tuple[float, float]:
-    """Infinity norms of the primal (gaps, working-set rows, ``x_N = x̄``) and dual residuals."""
+    """Infinity norms of the primal (gaps, working-set rows, ``x_N = x̄``) and dual residuals, units-free:
+    gaps over the states' scales, rows over theirs, the Lagrangian's gradient times the variables' scales
+    over the cost scale (:mod:`lqempc.scaling`), so that ``tol`` means the same in any units."""
     nx, N = nw.prob.nx, nw.N
-    pr = max(np.abs(x0 - X[0]).max(), np.abs(st.F - X[1:]).max())
+    sx = nw.sx
+    pr = max(np.abs((x0 - X[0]) / sx).max(), np.abs((st.F - X[1:]) / sx).max())
     if W.any():
-        pr = max(pr, float(np.abs(st.g[W]).max()))
+        pr = max(pr, float(np.abs((st.g / nw.row_scale)[W]).max()))
     du = st.G + np.einsum("kij,ki->kj", st.J, lam[1:])  # ∇ℓ + [A B]ᵀ λ_{k+1}
     du[:, :nx] -= lam[:-1]
     dN = nw.qN - lam[-1]
@@ -361,14 +374,15 @@ def kkt_residuals(nw: "RiccatiNewton", x0, X, lam, mu, nu, st: Stages, W) -> tup
         du += np.einsum("kjz,kj->kz", Gr[:N], mu[:N])
         dN = dN + Gr[N, :, :nx].T @ mu[N]
     if nu is not None:  # x_N = x̄ with multiplier ν
-        pr = max(pr, np.abs(X[-1] - nw.ss.x).max())
+        pr = max(pr, np.abs((X[-1] - nw.ss.x) / sx).max())
         dN = dN + nu
-    return float(pr), float(max(np.abs(du).max(), np.abs(dN).max()))
+    c = nw.cost_scale
+    return float(pr), float(max(np.abs(du * (nw.sz / c)).max(), np.abs(dN * (sx / c)).max()))
 
 
-def converged(nw: "RiccatiNewton", x0, X, U, lam, mu, nu, uN, W, st: Stages, total: int, tol_mu: float) -> NewtonResult:
+def converged(nw: "RiccatiNewton", x0, X, U, lam, mu, nu, uN, W, st: Stages, total: int) -> NewtonResult:
     """The converged KKT point, once its second-order conditions and the auxiliary ``u_N`` hold."""
-    weak = W & (mu <= tol_mu)
+    weak = W & (nw.scaled_mu(mu) <= nw.tol_mu)
     if weak.any() and not nw.step.pivots_positive(st, X, W & ~weak) and not (
             nw.scheme is Scheme.TERMINAL_EQUALITY and nw.rows_step.pivots_positive(st, X, W & ~weak)):
         return NewtonResult(False, "a weakly active row (multiplier 0) leaves, when released, an indefinite "
@@ -382,6 +396,20 @@ def converged(nw: "RiccatiNewton", x0, X, U, lam, mu, nu, uN, W, st: Stages, tot
                                 float("nan"), total, nu)
     cost = st.cost + float(nw.qN @ X[-1])
     return NewtonResult(True, "converged", X, U, lam, cost, total, nu, uT, np.maximum(mu, 0.0), W)
+
+
+def units(prob: EconomicOCP, ss: SteadyState) -> tuple:
+    """``(s_x, s_z, c)``: the states', the variables' and the cost's scales (:mod:`lqempc.scaling`) in which
+    the iteration's tests are measured; ones where the model has no LQ data at ``ss``."""
+    from .lq import linearize
+
+    try:
+        sc = linearize(prob, ss).scaling
+    except Exception:  # noqa: BLE001 - a fast path may decline, never crash: the tests in the model's units
+        sc = None
+    if sc is None:
+        return np.ones(prob.nx), np.ones(prob.nx + prob.nu), 1.0
+    return sc.x.copy(), sc.z.copy(), float(sc.cost)
 
 
 def row_scales(prob: EconomicOCP, ss: SteadyState, stages: StageModel) -> np.ndarray:

@@ -131,9 +131,14 @@ def flat(mask: np.ndarray) -> list:
 
 
 def _rows_max(nw, X, U, h) -> ca.MX:
-    """The largest value of the rows the working set could take."""
+    """The largest scaled value (over its row's scale) of the rows the working set could take."""
     idx = flat(existing_rows(nw.stages.bounds, nw.prob.nx, nw.prob.nu, nw.N, nw.rows.ng))
-    return ca.mmax(row_values(X, U, h, nw.stages.bounds)[idx]) if idx else ca.MX(-np.inf)
+    return ca.mmax(scaled_rows_of(nw, row_values(X, U, h, nw.stages.bounds))[idx]) if idx else ca.MX(-np.inf)
+
+
+def scaled_rows_of(nw, g: ca.MX) -> ca.MX:
+    """:func:`row_values`' flat rows over their scales (the row scale of ``(k, j)`` is ``s_j``)."""
+    return g / ca.DM(np.tile(nw.row_scale, nw.N + 1).reshape(-1, 1))
 
 
 def _blocks(n: int, width: int) -> list:
@@ -150,8 +155,7 @@ def _at_iterate(nw, x0, X, U, L) -> tuple:
     c = F - X[:, nxt]  # gaps, stages N-1 .. 0
     du = _dual_stage(nx, nu).map(N)(J, G, L[:, nxt], L[:, rev])
     qN = ca.DM(nw.qN.reshape(-1, 1))
-    pr = ca.fmax(ca.mmax(ca.fabs(x0 - X[:, 0])), ca.mmax(ca.fabs(c)))
-    d = ca.fmax(ca.mmax(ca.fabs(du)), ca.mmax(ca.fabs(qN - L[:, N])))
+    pr, d = residual_norms(nw, x0 - X[:, 0], c, du, qN - L[:, N])
     fin = sum(ca.sum2(ca.sum1(a)) for a in (F, J, G, H, L))
     return (J, G, H, c), ca.vertcat(pr, d, fin, ca.sum2(ell), _rows_max(nw, X, U, h))
 
@@ -177,9 +181,19 @@ def _at_new_point(nw, x0, X1, U1, L1) -> ca.MX:
     """The tests at the new iterate: ``(primal, dual, finiteness sum, cost, rows' max)`` (``λ_N = q_N``)."""
     N = nw.N
     c1, du1, ell1, h1 = _check_stage(nw.prob).map(N)(X1[:, :N], U1, X1[:, 1:], L1[:, :N], L1[:, 1:])
-    pr = ca.fmax(ca.mmax(ca.fabs(x0 - X1[:, 0])), ca.mmax(ca.fabs(c1)))
+    pr, d = residual_norms(nw, x0 - X1[:, 0], c1, du1, ca.DM.zeros(nw.prob.nx, 1))
     fin = ca.sum2(ca.sum1(c1)) + ca.sum2(ca.sum1(du1)) + ca.sum2(ca.sum1(L1)) + ca.sum2(ell1)
-    return ca.vertcat(pr, ca.mmax(ca.fabs(du1)), fin, ca.sum2(ell1), _rows_max(nw, X1, U1, h1))
+    return ca.vertcat(pr, d, fin, ca.sum2(ell1), _rows_max(nw, X1, U1, h1))
+
+
+def residual_norms(nw, e0, gaps, du, dN) -> tuple:
+    """The primal and dual residual norms of :func:`lqempc.newton.kkt_residuals` in the graph, units-free:
+    ``e0`` and the gaps over the states' scales, the stages' ``∇_z L`` and the terminal ``dN`` times the
+    variables' scales over the cost scale."""
+    sx, sz, c = ca.DM(nw.sx.reshape(-1, 1)), ca.DM(nw.sz.reshape(-1, 1)), nw.cost_scale
+    pr = ca.fmax(ca.mmax(ca.fabs(e0 / sx)), ca.mmax(ca.fabs(gaps / ca.repmat(sx, 1, gaps.shape[1]))))
+    d = ca.fmax(ca.mmax(ca.fabs(du * ca.repmat(sz / c, 1, du.shape[1]))), ca.mmax(ca.fabs(dN * sx / c)))
+    return pr, d
 
 
 class FusedIteration:

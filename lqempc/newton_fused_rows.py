@@ -44,7 +44,7 @@ import numpy as np
 
 from .buffered import Buffered
 from .newton_fused import (FUSED_MAX, _check_stage, _dual_stage, converged_result, existing_rows, flat,
-                           row_values, stage_symbols)
+                           residual_norms, row_values, scaled_rows_of, stage_symbols)
 from .problem import Scheme
 
 __all__ = ["FusedRows", "rows_start"]
@@ -182,22 +182,23 @@ class FusedRows:
         return X + ca.horzcat(*dX), U + ca.horzcat(*dU), L1, Mu1, S
 
     def _tests(self, nw, x0, X, U, L, Mu, Fx, G, ell, h, bounds, J=None, du=None) -> ca.MX:
-        """``(primal, dual, finiteness, cost, min μ_W, max g off W, max |∇ℓ|)`` at ``(X, U, λ, μ)``."""
+        """``(primal, dual, finiteness, cost, min μ_W, max g off W, max |∇ℓ|)`` at ``(X, U, λ, μ)``, the residuals,
+        multipliers and rows units-free (:func:`lqempc.newton_fused.residual_norms`)."""
         N, nx, nu = nw.N, nw.prob.nx, nw.prob.nu
         if du is None:
             du = _dual_stage(nx, nu).map(N)(J, G, L[:, 1:], L[:, :N])
         terms = self._row_terms(Mu)
         du = du + terms[:, :N]
         dN = ca.DM(nw.qN.reshape(-1, 1)) - L[:, N] + terms[:nx, N]
-        g = row_values(X, U, h, bounds)
+        g = scaled_rows_of(nw, row_values(X, U, h, bounds))
         ex = existing_rows(bounds, nx, nu, N, nw.rows.ng)
         iw, io = flat(self.W & ex), flat(~self.W & ex)
-        pr = ca.fmax(ca.mmax(ca.fabs(x0 - X[:, 0])), ca.mmax(ca.fabs(Fx - X[:, 1:])))
+        pr, d = residual_norms(nw, x0 - X[:, 0], Fx - X[:, 1:], du, dN)
         if iw:
             pr = ca.fmax(pr, ca.mmax(ca.fabs(g[iw])))
-        d = ca.fmax(ca.mmax(ca.fabs(du)), ca.mmax(ca.fabs(dN)))
         fin = ca.sum2(ca.sum1(Fx)) + ca.sum2(ca.sum1(du)) + ca.sum2(ca.sum1(L)) + ca.sum2(ell)
-        mu_min = ca.mmin(ca.vec(Mu)[iw]) if iw else ca.MX(np.inf)
+        mu_s = ca.vec(Mu * ca.repmat(ca.DM(nw.row_scale.reshape(-1, 1)) / nw.cost_scale, 1, N + 1))
+        mu_min = ca.mmin(mu_s[iw]) if iw else ca.MX(np.inf)
         g_max = ca.mmax(g[io]) if io else ca.MX(-np.inf)
         return ca.vertcat(pr, d, fin, ca.sum2(ell), mu_min, g_max, ca.mmax(ca.fabs(G)))
 
@@ -272,7 +273,6 @@ def rows_start(nw, x0, X, U, lam, mu, uN, W):
 def _accept(nw, X, U, lam, mu, W, s, uN, its: int):
     """The converged result where the working set stands (multipliers clearly positive, no other row
     violated) and the auxiliary ``u_N`` exists; else None."""
-    tol_mu = nw.tol_mu(float(s[6]), lam)
-    if not (s[4] > tol_mu and s[5] <= nw.tol_g):  # a weak or negative multiplier, a violated row: the stepwise path
+    if not (s[4] > nw.tol_mu and s[5] <= nw.tol_g):  # a weak or negative multiplier, a violated row: the stepwise path
         return None
     return converged_result(nw, X, U, lam, mu, W, float(s[3]), its, uN)

@@ -51,11 +51,15 @@ class StageModel:
         outs = [fx, ca.densify(ca.jacobian(fx, z)), ca.densify(ca.gradient(ell, z)), ca.densify(H), ell, hx]
         if nh:
             outs.append(ca.densify(ca.jacobian(hx, z)))
-        self.function = ca.Function("newton_stage", [x, u, lam, muh], outs).map(N)  # also composed by newton_fused
+        one = ca.Function("newton_stage", [x, u, lam, muh], outs)
+        self.function = one.map(N)  # also composed by newton_fused
         nz = nx + nu
         self._buffered = Buffered(self.function, [np.zeros((N, nx)), np.zeros((N, nz, nx)), np.zeros((N, nz)),
                                                   np.zeros((N, nz, nz)), np.zeros(N), np.zeros((N, nh))]
                                   + ([np.zeros((N, nz, nh))] if nh else []))
+        # a model that calls out (an integrator, an interpolant) evaluates each stage apart, remembering the
+        # points it met: a closed loop's shifted start meets N - 1 of them again
+        self._memo = StageMemo(one, nx, nu, nh, 4 * N) if prob.embedded else None
         self.h = ca.Function("newton_h", [x, u], [hx, ca.densify(ca.jacobian(hx, z))])
         has_u = np.zeros(nh, bool)
         has_u[list(ca.jacobian(hx, u).sparsity().row())] = True  # structural: rows of h that see the input
@@ -66,7 +70,8 @@ class StageModel:
                  uN: np.ndarray) -> Stages:
         """Every stage's data at ``(X, U, λ, μ)``, ``u_N`` for ``h`` at the end (raises where the model does)."""
         N, nh = self.N, self.prob.nh
-        out = self._buffered(X[:N], U, lam[1:], mu[:N, self.rows.ng - nh:])
+        args = (X[:N], U, lam[1:], mu[:N, self.rows.ng - nh:])
+        out = self._memo(*args) if self._memo is not None else self._buffered(*args)
         st = Stages()
         st.F, J, st.G, st.H, ell, st.h = out[:6]
         st.J = J.transpose(0, 2, 1)
@@ -93,3 +98,40 @@ class StageModel:
                 return u
             u = np.clip(u - np.linalg.lstsq(hz[bad][:, prob.nx:], hN[bad], rcond=None)[0], prob.u_lb, prob.u_ub)
         return None
+
+
+class StageMemo:
+    """The stage function at each stage's point, remembered by the point (the last ``size`` kept).
+
+    For models whose graph calls out (``EconomicOCP.embedded``): every evaluation and derivative goes through
+    the called function, and a warm-started solve starts from points met before (the shifted previous
+    solution: its first ``N - 1`` stages).  Written by hand because a CasADi ``map`` evaluates every stage.
+    """
+
+    def __init__(self, one: ca.Function, nx: int, nu: int, nh: int, size: int):
+        from collections import OrderedDict
+
+        nz = nx + nu
+        self.shapes = [(nx,), (nz, nx), (nz,), (nz, nz), (), (nh,)] + ([(nz, nh)] if nh else [])
+        self._one = Buffered(one, [np.zeros(s) for s in self.shapes])
+        self._store: "OrderedDict[bytes, tuple]" = OrderedDict()
+        self.size, self.hits, self.misses = size, 0, 0
+
+    def __call__(self, X, U, L, M) -> list:
+        N = X.shape[0]
+        out = [np.zeros((N,) + s) for s in self.shapes]
+        for k in range(N):
+            key = b"".join(np.ascontiguousarray(a[k], float).tobytes() for a in (X, U, L, M))
+            vals = self._store.get(key)
+            if vals is None:
+                self.misses += 1
+                vals = tuple(np.array(v, copy=True) for v in self._one(X[k], U[k], L[k], M[k]))
+                self._store[key] = vals
+                if len(self._store) > self.size:
+                    self._store.popitem(last=False)
+            else:
+                self.hits += 1
+                self._store.move_to_end(key)
+            for o, v in zip(out, vals):
+                o[k] = v
+        return out

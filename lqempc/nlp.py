@@ -124,6 +124,36 @@ class OCPNLP:
             ell += 0.5 * ca.bilin(P, x - xb, x - xb) - 0.5 * ca.bilin(P, fx - xb, fx - xb)
         return ca.Function("stage", [x, u], [fx, ell, prob.h(x, u)])
 
+    def scales(self) -> tuple:
+        """``(d_w, r_g, c)``: each variable's, each constraint row's and the cost's scale (:mod:`lqempc.scaling`)
+        in this layout; the Ipopt backend solves the NLP in ``w / d_w``, ``g / r_g``, ``f / c`` so that its
+        iterates, tolerances and verdicts are the same in any units."""
+        from .lq import linearize
+
+        L, N, nh = self.layout, self.N, self.prob.nh
+        sc = linearize(self.prob, self.ss).scaling
+        sx, su, sh = sc.x, sc.u, sc.rows[2 * (self.prob.nx + self.prob.nu):]
+        d = L.pack(np.tile(sx, (N + 1, 1)), np.tile(su, (N, 1)), su)
+        r = np.concatenate([np.tile(sx, N + 1), np.tile(sh, N + 1) if nh else np.zeros(0),
+                            sx if L.terminal_equality else np.zeros(0)])
+        return d, r, float(sc.cost)
+
+    def scaled_nlp(self) -> tuple:
+        """The plain NLP in scaled variables: ``(nlp, d_w, r_g, c)`` with ``w = d_w w̃``, rows ``g / r_g`` and
+        the objective ``f / c`` (:meth:`scales`); :meth:`unscale` maps a result back."""
+        d, r, c = self.scales()
+        base = self.nlp(None)
+        ws = ca.MX.sym("w_scaled", self.layout.nw)
+        f, g = ca.Function("ocp_unscaled", [base["x"], base["p"]], [base["f"], base["g"]])(ws * ca.DM(d), base["p"])
+        return {"x": ws, "p": base["p"], "f": f / c, "g": g / ca.DM(r)}, d, r, c
+
+    @staticmethod
+    def unscale(res: dict, d: np.ndarray, r: np.ndarray, c: float) -> dict:
+        """A CasADi result of :meth:`scaled_nlp` in the original variables and multipliers:
+        ``w = d w̃``, ``λ_g = c λ̃_g / r``, ``λ_x = c λ̃_x / d``, ``f = c f̃``."""
+        return {"x": np.asarray(res["x"]).reshape(-1) * d, "lam_g": c * np.asarray(res["lam_g"]).reshape(-1) / r,
+                "lam_x": c * np.asarray(res["lam_x"]).reshape(-1) / d, "f": c * float(res["f"])}
+
     def nlp(self, P: Optional[np.ndarray]) -> dict:
         """The NLP in the layout of :class:`~lqempc.layout.OCPLayout`, rotated by ``P`` when given.
 

@@ -123,8 +123,10 @@ class LQOptions(_Options):
     Parameters
     ----------
     method : {"auto", "osqp", "clarabel", "riccati"}
-        ``"riccati"``: the exact recursion, certified only where no inequality
-        is active; ``"auto"``: that, and Clarabel where it declines.
+        ``"auto"`` (default, the fastest that is equally right): the exact
+        recursion, the active-set recursion, and Clarabel where both decline;
+        ``"riccati"``: the exact recursion alone, certified only where no
+        inequality is active; ``"osqp"``, ``"clarabel"``: that QP solver.
     settings : dict
         Solver settings merged over lqempc's tight defaults (OSQP, Clarabel).
     storage : QuadraticStorage, optional
@@ -137,7 +139,7 @@ class LQOptions(_Options):
     False
     """
 
-    method: str = "osqp"
+    method: str = "auto"
     settings: Mapping[str, Any] = field(default_factory=dict)
     storage: Optional[Any] = None
 

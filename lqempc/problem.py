@@ -431,12 +431,46 @@ def _flatten_calls(part: str, fun, out, x, u, n: Optional[int]):
             per = f"{(time.perf_counter() - t0) / 20 * 1e3:.3g} ms"
         except Exception:  # 0.5 may lie outside the integrator's domain
             per = "an unmeasured time"
+        kinds = embedded_functions(probe)
         warnings.warn(f"{part}: {name!r} keeps {_n_calls(probe)} embedded call node(s) that CasADi cannot "
                       f"expand to SX ({per} per evaluation, and every derivative is evaluated through it); "
-                      "write the model with lqempc.EconomicOCP.from_ode, or create the integrator with the "
-                      "'rk' or 'collocation' plugin and the option simplify=True, which expands to SX",
-                      stacklevel=5)
+                      + "; ".join(call_advice(k) for k in kinds or ("Function",))
+                      + "; lqempc evaluates each stage apart and remembers the points it met", stacklevel=5)
     return out
+
+
+#: what each kind of CasADi function left as a call node is, and what can be done about it
+CALL_ADVICE = {
+    "RungeKutta": "an integrator of the 'rk' plugin: created with the option simplify=True it is the same "
+                  "fixed-step scheme written out in SX",
+    "Collocation": "an integrator of the 'collocation' plugin: created with the option simplify=True it is the "
+                   "same scheme written out in SX",
+    "CvodesInterface": "a CVODES integrator (adaptive steps, no SX form): for SX, a fixed-step scheme of the ODE, "
+                       "lqempc.EconomicOCP.from_ode(ode, ..., method='rk4' or 'collocation')",
+    "IdasInterface": "an IDAS integrator (adaptive steps, no SX form): for SX, a fixed-step scheme, "
+                     "lqempc.EconomicOCP.from_ode(..., method='collocation')",
+    "LinearInterpolant": "a linear interpolant: casadi.pw_lin(x, grid, values) is its exact SX form (1-D)",
+    "BSplineInterpolant": "a B-spline interpolant: CasADi has no SX form of it; a polynomial fit of the table in "
+                          "SX costs a few operations per evaluation (its accuracy is the fit's), casadi.pw_lin "
+                          "is exact on the grid but its derivatives jump there",
+    "External": "compiled external code: no SX form; give it its Jacobian (and Hessian) for exact derivatives",
+    "GenericExternal": "compiled external code: no SX form; give it its Jacobian (and Hessian) for exact "
+                       "derivatives",
+}
+
+
+def call_advice(kind: str) -> str:
+    """What an embedded call node of class ``kind`` is and what applies to it (:data:`CALL_ADVICE`).
+
+    Examples
+    --------
+    >>> call_advice("LinearInterpolant")
+    'a linear interpolant: casadi.pw_lin(x, grid, values) is its exact SX form (1-D)'
+    >>> call_advice("MyThing").startswith("a MyThing function")
+    True
+    """
+    return CALL_ADVICE.get(kind, f"a {kind} function: if it is built from SX-able operations, pass it "
+                                 "f.expand(); otherwise it stays a call")
 
 
 def embedded_functions(f: "ca.Function") -> tuple:

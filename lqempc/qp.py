@@ -29,7 +29,7 @@ from typing import Optional
 import numpy as np
 import scipy.sparse as sp
 
-from ._compat import keyword_only, warn_renamed
+from ._compat import keyword_only, renamed, warn_renamed
 from .convexify import convexify
 from .dissipativity import QuadraticStorage
 from .exceptions import ModelError, NotConvexError, SolverError
@@ -39,7 +39,7 @@ from .options import LQ_METHODS, LQOptions
 from .problem import Scheme, as_scheme, check_horizon
 from .qp_assembly import cone_violation, lq_solution, qp_equalities, qp_hessian, qp_linear_term
 from .qp_backends import CLARABEL_SETTINGS, OSQP_SETTINGS, QP_BACKENDS
-from .riccati import LQFeedback, lq_feedback, riccati_solution
+from .riccati import LQFeedback, lq_feedback, recursion_for, riccati_solution
 from .riccati.affine import affine_law
 from .solution import OCPSolution
 from .status import Status
@@ -58,11 +58,17 @@ class LQOCPSolver:
     lqa : LQApproximation
     N : int
     scheme : Scheme or str
-    method : {"osqp", "clarabel", "riccati", "auto"}
-        The QP solver; or ``"riccati"``, the exact recursion's affine law,
-        certified only where no inequality is active (``status=DECLINED``
-        otherwise, no QP set up); or ``"auto"``: that, then the active-set
-        recursion, then Clarabel on the QP (set up on first need).
+    method : {"auto", "osqp", "clarabel", "riccati"}
+        ``"auto"`` (default): the exact recursion's affine law where no
+        inequality is active, then the active-set recursion, then Clarabel
+        on the QP (set up on first need, or at once where the LQ-OCP is not
+        strictly convex, so that a non-convex one is refused here).  It is
+        the fastest of the methods that are equally right: on the reactor
+        (N = 10) it solves in a small fraction of OSQP's time, with the same
+        solution to OSQP's accuracy (``python analysis/bench.py --section
+        lq``).  ``"osqp"``, ``"clarabel"``: that QP solver alone;
+        ``"riccati"``: the affine law alone, certified only where no
+        inequality is active (``status=DECLINED`` otherwise, no QP set up).
     storage : QuadraticStorage, optional
         Storage for the rotation; by default the one computed for ``lqa``
         (:func:`lqempc.dissipativity.storage_for`).
@@ -107,8 +113,9 @@ class LQOCPSolver:
     lqempc.exceptions.NotConvexError: the LQ-OCP of scheme (ii) with N = 6 is not convex (reduced Hessian eigenvalue -1.4)...
     """
 
+    @renamed(solver="method")
     @keyword_only("method")
-    def __init__(self, lqa: LQApproximation, N: int, scheme, *, method: str = "osqp",
+    def __init__(self, lqa: LQApproximation, N: int, scheme, *, method: str = "auto",
                  storage: Optional[QuadraticStorage] = None, settings: Optional[dict] = None):
         if not isinstance(lqa, LQApproximation):
             raise ModelError(f"lqa must be an LQApproximation, got {type(lqa).__name__}")
@@ -118,8 +125,8 @@ class LQOCPSolver:
         self.layout = OCPLayout(lqa.nx, lqa.nu, lqa.h_rows, self.N, self.scheme is Scheme.TERMINAL_EQUALITY)
         self.convexification, self.storage, self._qp = None, storage, None
         self._settings = dict(settings or {})
-        if method in SOLVERS:  # a QP solver named: set up now, so that a non-convex LQ-OCP is refused here
-            self._build()
+        if method in SOLVERS or (method == "auto" and not recursion_for(lqa, self.N, self.scheme).strictly_convex):
+            self._build()  # a QP is (or may be) needed: set up now, so that a non-convex LQ-OCP is refused here
 
     @property
     def solver(self) -> str:
@@ -265,12 +272,13 @@ def solve_lq_ocp(lqa: LQApproximation, x0, N: int, scheme, *, method: Optional[s
     scheme : Scheme or {"i", "ii", "iii"}
         Terminal data ``P_N = V_f,xx = 0``; ``p_N = V_f,x`` is ``0`` for (ii),
         ``λ̄`` for (iii); (i) adds ``Δx_N = 0``.
-    method : {"osqp", "clarabel", "riccati", "auto"}, optional
-        Shorthand for ``options.method`` (default ``"osqp"``).  ``"riccati"``
-        is the exact recursion, certified only where no inequality is active
-        (``status=DECLINED`` otherwise); ``"auto"`` falls back from it to the
-        active-set recursion (:func:`lqempc.active_set.active_set_solution`),
-        then to Clarabel.
+    method : {"auto", "osqp", "clarabel", "riccati"}, optional
+        Shorthand for ``options.method`` (default ``"auto"``, the fastest
+        that is equally right: the exact recursion, then the active-set
+        recursion (:func:`lqempc.active_set.active_set_solution`), then
+        Clarabel).  ``"riccati"`` is the exact recursion alone, certified
+        only where no inequality is active (``status=DECLINED`` otherwise);
+        ``"osqp"``, ``"clarabel"`` a QP solver alone.
     options : LQOptions, optional
         Method, solver settings and storage.
     raise_on_failure : bool
@@ -342,6 +350,7 @@ def explicit_solution(lqa: LQApproximation, x0: np.ndarray, N: int, scheme: Sche
     return sol if sol.success else None
 
 
+@renamed(solver="method")
 @keyword_only("method")
 def lq_solver(lqa: LQApproximation, N: int, scheme, *, method: Optional[str] = None,
               options: Optional[LQOptions] = None, storage: Optional[QuadraticStorage] = None,

@@ -43,7 +43,10 @@ class Scaling(Result):
         scale itself).
     cost : float
         ``max_i |∂ℓ/∂z_i| s_i`` at the steady state: the cost's first-order
-        change over the ranges (else the curvature's, else 1).
+        change over the ranges (else, where that is below 1e-8 of the
+        curvature's change ``max_ij |∂²L/∂z_i∂z_j| s_i s_j``, as at an
+        interior optimum of a tracking cost with a round-off gradient, the
+        curvature's; else 1).
     source : tuple of str
         Per variable ``"bounds"``, ``"sample_box"``, ``"value"`` or
         ``"unit"`` (the one case in which units matter).
@@ -123,8 +126,9 @@ def scaling_of(prob, lqa) -> Scaling:
     sz, src = variable_scales(lb, ub, blo, bhi, np.concatenate([lqa.x_bar, lqa.u_bar]))
     rows = row_scales(np.hstack([lqa.C, lqa.D]), sz)
     c = float(np.max(np.abs(lqa.w) * sz, initial=0.0))
-    if not c > 0:
-        c = float(np.max(np.abs(lqa.W) * np.outer(sz, sz), initial=0.0))
+    curvature = float(np.max(np.abs(lqa.W) * np.outer(sz, sz), initial=0.0))
+    if not c > 1e-8 * curvature:  # a gradient of round-off size (an interior optimum of a tracking cost)
+        c = curvature
     if not (c > 0 and np.isfinite(c)):
         c = 1.0
     return Scaling(x=sz[:nx].copy(), u=sz[nx:].copy(), rows=rows, cost=c, source=src)

@@ -19,6 +19,7 @@ import numpy as np
 
 from .problem import EconomicOCP, Scheme
 from .results import Result
+from .wording import plural
 
 __all__ = ["ModelSurvey", "survey", "survey_markdown", "RHO_II", "RHO_III"]
 
@@ -50,8 +51,11 @@ class ModelSurvey(Result):
     horizons : dict
         Scheme → minimal stabilizing ``N`` found (None: none up to the largest tried).  Not computed
         when a periodic orbit is cheaper than the steady state (see ``steady_state_optimal``).
+    horizon_cells : dict
+        Scheme → the table's cell: the horizon, or what was tried and why there is none ("none for
+        N ≤ 8", "infeasible from 2 of 2 states"), with the states the OCP is infeasible from.
     steady_state_optimal : bool or None
-        The check ``optimal_steady_state_operation``: False when a periodic orbit (``P = 2..5``) is
+        The check ``optimal_steady_state_operation``: False when a periodic orbit (``P = 2..12``) is
         cheaper than ``ℓ(x̄, ū)``, with its period and gain in ``notes``.
     notes : dict
         Per part, what was computed or why it was not.
@@ -71,6 +75,7 @@ class ModelSurvey(Result):
     steady_state_optimal: Optional[bool] = None
     notes: dict = field(default_factory=dict)
     time_s: float = 0.0
+    horizon_cells: dict = field(default_factory=dict)
 
 
 def _part(notes: dict, key: str, fn):
@@ -119,7 +124,7 @@ def survey(prob: EconomicOCP, *, N: int = 10, quick: bool = False, n_states: Opt
                    dissipative=lsd.holds, margin=float(lsd.data.get("margin", np.nan)),
                    controllable=rep["controllable"].holds,
                    convex={k: N in d["strictly_convex"] for k, d in conv.data.get("per_scheme", {}).items()},
-                   outcomes={k: d.get("outcome", "not computed")
+                   outcomes={k: d.get("described", d.get("outcome", "not computed"))
                              for k, d in rep["lq_nl_second_order"].data.get("per_scheme", {}).items()},
                    steady_state_optimal=rep["optimal_steady_state_operation"].holds)
         wit = rep["optimal_steady_state_operation"]
@@ -130,8 +135,26 @@ def survey(prob: EconomicOCP, *, N: int = 10, quick: bool = False, n_states: Opt
                                  "and no closed loop of the three schemes need converge to it (see `lqempc "
                                  "analyze`'s periodic operation)")
             return ModelSurvey(**row, notes=notes, time_s=round(time.perf_counter() - t0, 2))
-    row["horizons"] = _horizons(prob, ss, quick, n_states or (2 if quick else 4), seed, notes)
+    row["horizons"], row["horizon_cells"] = _horizons(prob, ss, quick, n_states or (2 if quick else 4), seed, notes)
     return ModelSurvey(**row, notes=notes, time_s=round(time.perf_counter() - t0, 2))
+
+
+def horizon_cell(N_min, N_max: int, feasible: int, of: int, what: str = "state") -> str:
+    """A minimal-horizon cell that says what was tried where there is no number.
+
+    Examples
+    --------
+    >>> horizon_cell(3, 8, 2, 2), horizon_cell(None, 2, 2, 2), horizon_cell(None, 8, 0, 2)
+    ('3', 'none for N ≤ 2', 'infeasible from 2 of 2 states')
+    >>> horizon_cell(1, 8, 1, 2)
+    '1 (infeasible from 1 of 2 states)'
+    """
+    if of and not feasible:
+        return f"infeasible from {of} of {plural(of, what)}"
+    bad = f"infeasible from {of - feasible} of {plural(of, what)}" if feasible < of else ""
+    if N_min is None:
+        return f"none for N ≤ {N_max}" + (f"; {bad}" if bad else "")
+    return f"{N_min}" + (f" ({bad})" if bad else "")
 
 
 def _horizons(prob, ss, quick: bool, n: int, seed: int, notes: dict) -> dict:
@@ -147,21 +170,24 @@ def _horizons(prob, ss, quick: bool, n: int, seed: int, notes: dict) -> dict:
     Ns = (1, 2, 3, 5, 8) if quick else tuple(range(1, 13))
     base = 80 if quick else 300
     steps, _ = closed_loop_steps(linearize(prob, ss), RHO_III, base)
-    out = {}
+    out, cells = {}, {}
     reach = _part(notes, "i", lambda: _reach_times(prob, ss, X0, max(Ns), lo, hi, seed))
     if reach is not None:
-        times, note = reach
+        times, note, n = reach
         out["i"] = max(times) if times else None
         notes["i"] = f"{len(times)} of {note} reach x̄ within N = {max(Ns)}"
+        cells["i"] = (str(out["i"]) if times else
+                      f"x̄ not reached from {n} of {plural(n, 'state')} within N ≤ {max(Ns)}" if n else "no state sampled")
     for s, rho in (("ii", RHO_II), ("iii", RHO_III)):
         hs = _part(notes, s, lambda s=s: stabilizing_horizon(prob, s, X0, Ns, steady_state=ss, steps=steps,
                                                              serial=True, quiet=True))
         if hs is not None:
             dev = relative_deviations(hs, lo, hi)
             out[s] = minimal_horizon_of(dev, rho)
+            cells[s] = horizon_cell(out[s], max(Ns), int(hs.feasible_states().size), len(X0))
             notes[s] = (f"deviation ≤ {rho:g} of the state box for N ≥ this (N tried: {', '.join(map(str, Ns))}; "
                         f"at N = {max(Ns)}: {dev[max(Ns)]:.2g} after up to {steps} steps)")
-    return out
+    return out, cells
 
 
 def _reach_times(prob, ss, X0, N_max: int, lo, hi, seed: int) -> tuple:
@@ -176,7 +202,7 @@ def _reach_times(prob, ss, X0, N_max: int, lo, hi, seed: int) -> tuple:
         rs = reachable_states(prob, len(X0), N_max, steady_state=ss, seed=seed, lb=lo, ub=hi)
         X0, what = rs.states, f"{rs.kept} states of the reachable set ({rs.sampled} drawn)"
     mt = min_time_map(prob, X0, N_max, steady_state=ss, serial=True) if len(X0) else []
-    return [r.N for r in mt if r.N is not None], what
+    return [r.N for r in mt if r.N is not None], what, len(X0)
 
 
 def _cell(v) -> str:
@@ -200,7 +226,7 @@ def survey_markdown(rows: list) -> str:
                  f"{_cell(r.dissipative)} ({_cell(r.margin)}) | {_optimal(r)} | "
                  f"{' / '.join(_cell(r.convex.get(s)) for s in sch)} | "
                  f"{' / '.join(r.outcomes.get(s, '—') for s in sch)} | "
-                 f"{' / '.join(_cell(r.horizons.get(s)) for s in sch) if r.horizons else 'not computed'} | "
+                 f"{' / '.join(r.horizon_cells.get(s, _cell(r.horizons.get(s))) for s in sch) if r.horizons else 'not computed'} | "
                  f"{r.time_s:.1f} |")
     return "\n".join(L)
 

@@ -110,6 +110,21 @@ def fit_exponential(N: Sequence[float], rho: Sequence[float]) -> dict:
     return {"c": float(np.exp(icpt)), "a": float(-slope), "points": int(ok.sum())}
 
 
+#: a closed loop that did not settle at a fixed point is judged by its last TAIL states (a cycle of up to
+#: this period counts by its envelope, not by the phase it happened to end in)
+TAIL = 12
+
+
+def tail_envelope(cl, x_bar: np.ndarray) -> np.ndarray:
+    """Per state, ``max |x_k − x̄|`` over the loop's last :data:`TAIL` states, or ``|x_T − x̄|`` where the loop
+    stopped at a fixed point: the eventual deviation of a loop that cycles (a period-2 oscillation on a
+    bound, a loop sensitive to round-off) does not depend on the step it stopped at."""
+    X = np.asarray(cl.x, float)
+    if cl.stopped_early or X.shape[0] == 0:
+        return np.abs(X[-1] - x_bar)
+    return np.abs(X[-TAIL:] - x_bar).max(axis=0)
+
+
 # -- worker side ----------------------------------------------------------------------
 def _run_sample(payload: dict) -> dict:
     """One closed loop; runs in a worker process (or inline).  The solver is found again by value:
@@ -131,6 +146,7 @@ def _run_sample(payload: dict) -> dict:
             "success": bool(cl.success), "deviation": float(cl.deviation), "steps": int(cl.steps),
             "stopped_early": bool(cl.stopped_early), "failed_step": cl.failed_step,
             "status": str(cl.statuses[-1]) if cl.statuses else "", "x_final": cl.x[-1].tolist(),
+            "x_tail": tail_envelope(cl, payload["steady_state"].x).tolist(),
             "fallbacks": int(sum(s == "ipopt" for s in cl.solvers)) if opts.method == "sqp" else 0,
             "solves": len(cl.statuses), "jumps": len(cl.jumps), "time": time.perf_counter() - t0, "pid": os.getpid()}
 
@@ -233,8 +249,11 @@ class HorizonStudy(Result):
 
         Failed closed loops count as ``inf``; with ``feasible_only`` states
         that failed for every N in the study are left out.  ``relative``:
-        ``max_i |x̂_T,i - x̄_i| / s_i`` with ``s`` the states' scales (their
-        ranges, :mod:`lqempc.scaling`), a number that does not depend on units.
+        ``max_i e_i / s_i`` with ``s`` the states' scales (their ranges,
+        :mod:`lqempc.scaling`), a number that does not depend on units, and
+        ``e`` the eventual deviation: at the loop's fixed point, or the
+        envelope of its last :data:`TAIL` states where it did not settle
+        (:func:`tail_envelope`).
         """
         idx = self.feasible_states() if feasible_only else np.arange(len(self.initial_states))
         if idx.size == 0:
@@ -243,7 +262,8 @@ class HorizonStudy(Result):
         if relative:
             if self.x_bar is None or self.x_scale is None:
                 raise ModelError("this study has no state scales: relative deviations need x_bar and x_scale")
-            dev = lambda r: float(np.max(np.abs(np.asarray(r["x_final"]) - self.x_bar) / self.x_scale))
+            dev = lambda r: float(np.max(np.asarray(r.get("x_tail", np.abs(np.asarray(r["x_final"]) - self.x_bar)))
+                                         / self.x_scale))
         else:
             dev = lambda r: r["deviation"]
         return float(max(dev(r) if r["success"] else np.inf for r in vals))
@@ -301,7 +321,9 @@ def _fingerprint(model_key: str, scheme: Scheme, N_values, X0, steps, fixed_poin
     return {"model": model_key, "scheme": scheme.value,
             "N_values": [int(n) for n in N_values], "steps": int(steps),
             "initial_states": hashlib.sha256(np.ascontiguousarray(X0, float).tobytes()).hexdigest(),
-            "n_states": int(len(X0)), "fixed_point_tol": fixed_point_tol, "method": opts.method,
+            "n_states": int(len(X0)), "fixed_point_tol": fixed_point_tol, "fixed_point_tol_in": "state scales",
+            "eventual": f"envelope of the last {TAIL} states",
+            "method": opts.method,
             "options": _digest(opts.key()), "steady_state": _digest(steady_state_key(ss)),
             "x_bar": [round(float(v), 10) for v in ss.x], "accelerate": bool(accelerate)}
 

@@ -289,3 +289,26 @@ def test_chain_of_controllable_subsystems():
     st = controllability_staircase(A, B)
     assert st["controllable"] and st["margin"] > 1e-4
     assert np.linalg.matrix_rank(np.hstack([np.linalg.matrix_power(A, k) @ B for k in range(2 * m)])) < 2 * m
+
+
+def test_sampled_dissipation_excludes_an_overflowed_integrator():
+    """Explicit Euler of ẋ = −x³ + u blows up from the box's far corner (f(4, ·) ≈ −1e47): those samples are
+    counted and left out, and the worst sample named is finite; the count is checked against the model's
+    map on the same Sobol points, evaluated here."""
+    from scipy.stats import qmc
+
+    from data.hostile_models import explicit_cubic
+
+    prob = explicit_cubic()
+    ss = lq.solve_steady_state(prob)
+    chk = lq.check_assumptions(prob, N=5, compare=False)["sampled_strict_dissipativity"]
+    Z = qmc.scale(qmc.Sobol(d=2, scramble=True, seed=0).random(2048), [0, 0], [4, 3])
+    f = np.array([float(prob.f(z[0], z[1])) for z in Z])
+    far = ~np.isfinite(f) | (np.abs(f - ss.x[0]) / 4 > 1e6)
+    assert far.sum() > 100 and chk.data["overflowed"] == int(far.sum())
+    assert "overflowed" in chk.detail
+    c = lq.linearize(prob, ss).scaling.cost
+    assert abs(chk.data["worst_value"]) <= 1e12 * c  # before: the corner z = (3.99, 0.26), rotated cost −1.3e93
+    worst = chk.data["worst_point"]
+    assert abs(float(prob.f(worst[0], worst[1])) - ss.x[0]) / 4 <= 1e6
+    assert np.isfinite(chk.data["worst_value"])

@@ -59,7 +59,7 @@ def test_a_changed_steady_state_rebuilds(fresh, cstr, cstr_ss, what):
     assert lq.linearize(cstr, other) is not lq.linearize(cstr, cstr_ss)
 
 
-@pytest.mark.parametrize("change", [dict(method="clarabel"), dict(method="riccati"), dict(method="auto"),
+@pytest.mark.parametrize("change", [dict(method="clarabel"), dict(method="riccati"), dict(method="osqp"),
                                     dict(settings={"max_iter": 1234})])
 def test_a_changed_lq_option_rebuilds(fresh, cstr, cstr_ss, change):
     lqa = lq.linearize(cstr, cstr_ss)

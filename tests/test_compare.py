@@ -62,3 +62,101 @@ def test_direction_budget_does_not_grow_with_nx():
         assert D.shape == (DIRECTION_BUDGET, nx)
         np.testing.assert_allclose(np.linalg.norm(D, axis=1), 1.0)
         np.testing.assert_array_equal(D, default_directions(nx))  # deterministic
+
+
+@pytest.fixture(scope="module")
+def tanks():
+    from data.hostile_models import storage_tanks
+
+    prob = storage_tanks()
+    return prob, lq.solve_steady_state(prob)
+
+
+def _lp_optimum(prob, x0, N, scheme, lam_bar):
+    """The OCP of the storage tanks as an LP for SciPy's HiGHS: its optimal value, written independently."""
+    import casadi as ca
+    from scipy.optimize import linprog
+
+    nx, nu = prob.nx, prob.nu
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+    fx = ca.Function("F", [x, u], [ca.jacobian(prob.f(x, u), ca.vertcat(x, u)), prob.f(x, u)])
+    gl = ca.Function("g", [x, u], [ca.gradient(prob.ell(x, u), ca.vertcat(x, u)), prob.ell(x, u)])
+    J, c0 = (np.array(v, float) for v in fx(np.zeros(nx), np.zeros(nu)))
+    gz, l0 = (np.array(v, float).ravel() for v in gl(np.zeros(nx), np.zeros(nu)))
+    A, B = J[:, :nx], J[:, nx:]
+    nX = (N + 1) * nx
+    n = nX + N * nu
+    cost = np.zeros(n)
+    Aeq, beq = [], []
+    for k in range(N):
+        cost[k * nx:(k + 1) * nx] += gz[:nx]
+        cost[nX + k * nu:nX + (k + 1) * nu] += gz[nx:]
+        rows = np.zeros((nx, n))
+        rows[:, k * nx:(k + 1) * nx] = A
+        rows[:, nX + k * nu:nX + (k + 1) * nu] = B
+        rows[:, (k + 1) * nx:(k + 2) * nx] = -np.eye(nx)
+        Aeq.append(rows)
+        beq.append(-c0.ravel())
+    first = np.zeros((nx, n)); first[:, :nx] = np.eye(nx)
+    Aeq.append(first); beq.append(x0)
+    if scheme == "iii":
+        cost[N * nx:nX] += lam_bar
+    bounds = [(lo, hi) for _ in range(N + 1) for lo, hi in zip(prob.x_lb, prob.x_ub)]
+    bounds += [(lo, hi) for _ in range(N) for lo, hi in zip(prob.u_lb, prob.u_ub)]
+    res = linprog(cost, A_eq=np.vstack(Aeq), b_eq=np.concatenate(beq), bounds=bounds, method="highs")
+    assert res.status == 0
+    return res.fun + N * float(l0[0])
+
+
+@pytest.mark.parametrize("scheme", ["ii", "iii"])
+def test_lp_non_unique_solutions_are_not_approximation_errors(tanks, scheme):
+    """Linear dynamics and cost: the LQ-OCP is the model. Its solutions are not unique (two pumps per
+    tank), so the two solvers may return different optima of the same LP: that is "exact (… not
+    unique)", never "not second order" and never a slope."""
+    prob, ss = tanks
+    c = lq.compare_lq_nl(prob, 10, scheme, steady_state=ss)
+    assert c.outcome == "exact" and not c.unique and "not unique" in c.describe()
+    assert c.outcomes["kkt"] == "exact"
+    for k, v in c.outcomes.items():
+        assert v in ("exact", "not unique"), (k, v)
+        assert not np.isfinite(c.order[k]) or v == "exact"
+    # the premise, checked independently: some sample's two solutions differ although both are optimal
+    x0 = ss.x + np.array([0.4, 0.0])
+    a = lq.solve_ocp(prob, x0, 10, scheme, steady_state=ss)
+    b = lq.solve_lq_ocp(lq.linearize(prob, ss), x0, 10, scheme)
+    assert a.success and b.success
+    best = _lp_optimum(prob, x0, 10, scheme, ss.lam)
+    cost = lambda s: sum(float(prob.ell(s.x[k], s.u[k])) for k in range(10)) + (
+        float(ss.lam @ s.x[-1]) if scheme == "iii" else 0.0)
+    assert cost(a) == pytest.approx(best, abs=1e-6) and cost(b) == pytest.approx(best, abs=1e-6)
+
+
+def test_lp_uniqueness_against_an_explicit_second_optimum(tanks):
+    """lq_uniqueness says "not unique" where a second optimal point exists: moving purchase δ from pump
+    p2a to pump p2b (same price) at step 0 keeps the trajectory, the cost and the bounds (checked here,
+    independently of the test); a strictly convex LQ-OCP (the reactor) is unique."""
+    from dataclasses import replace
+
+    from lqempc.uniqueness import lq_uniqueness
+
+    prob, ss = tanks
+    lqa = lq.linearize(prob, ss)
+    x0 = ss.x + np.array([0.4, 0.0])
+    b = lq.solve_lq_ocp(lqa, x0, 10, "ii")
+    assert b.success
+    u = b.u.copy()
+    d = 0.5 * min(u[0, 2], 0.5 - u[0, 3])
+    assert d > 0.05
+    u[0, 2] -= d; u[0, 3] += d
+    other = replace(b, u=u)
+    cost = lambda s: sum(float(prob.ell(s.x[k], s.u[k])) for k in range(10))
+    assert cost(other) == pytest.approx(cost(b), abs=1e-12)
+    assert np.all(u >= prob.u_lb - 1e-12) and np.all(u <= prob.u_ub + 1e-12)
+    np.testing.assert_allclose([np.array(prob.f(other.x[k], other.u[k])).ravel() for k in range(10)],
+                               other.x[1:], atol=1e-9)
+    assert lq_uniqueness(lqa, b, "ii").primal is False
+    assert lq_uniqueness(lqa, other, "ii").primal is False
+    cstr = lq.models.cstr()
+    lqc = lq.linearize(cstr, lq.solve_steady_state(cstr))
+    uq = lq_uniqueness(lqc, lq.solve_lq_ocp(lqc, [0.45, 0.55], 10, "iii"), "iii")
+    assert uq.primal and uq.dual and uq.primal_directions == 0

@@ -199,3 +199,68 @@ def test_convexity_for_every_horizon_from_one_recursion():
         direct = [n for n in range(1, 13) if lq.lq_ocp_convexity(lqa, n, s).strictly_convex]
         assert chk.data["per_scheme"][s.value]["strictly_convex"] == direct
         assert 0 < len(direct) < 12  # the verdict does change with N here
+
+
+def _dense_inertia(red):
+    """(negative, zero) eigenvalue counts of a dense symmetric matrix, zero to 1e-8 of its norm."""
+    e = np.linalg.eigvalsh(red) if red.size else np.zeros(0)
+    t = 1e-8 * max(1.0, float(np.abs(e).max()) if e.size else 1.0)
+    return int((e < -t).sum()), int((np.abs(e) <= t).sum()), e
+
+
+@pytest.mark.parametrize("c", [0.2, 0.0])
+def test_singular_fishery_inertia_is_exact(c):
+    """R = 0: a zero pivot coupled to the state (S B ≠ 0, c ≠ 0) is a hyperbolic pair, not "convex"; with
+    S B = 0 (c = 0) it is a zero eigenvalue. Against the eigenvalues of the brute-force reduced Hessian."""
+    from data.hostile_models import fishery
+
+    prob = fishery(c)
+    ss = lq.solve_steady_state(prob)
+    lqa = lq.linearize(prob, ss)
+    assert lqa.R[0, 0] == pytest.approx(0.0, abs=1e-12)
+    SB = float(lqa.S[0, 0] * lqa.B[0, 0])
+    assert (abs(SB) > 0.1) == (c > 0)
+    for s in ("i", "ii", "iii"):
+        for N in range(1, 11):
+            neg, zero, e = _dense_inertia(brute_force_reduced_hessian(lqa, N, s))
+            cv = lq_ocp_convexity(lqa, N, s)
+            assert (cv.n_negative, cv.n_zero) == (neg, zero), (s, N, e)
+            assert cv.convex == (neg == 0) and cv.strictly_convex == (neg == 0 and zero == 0)
+            if cv.min_eigenvalue is not None and e.size:
+                assert cv.min_eigenvalue == pytest.approx(e.min(), abs=1e-9)
+    if c > 0:  # the issue's case: N = 2, reduced Hessian [[Q B², S B], [S B, 0]]
+        cv = lq_ocp_convexity(lqa, 2, "ii")
+        assert not cv.convex and cv.n_negative == 1 and cv.n_coupled == 1
+        Q, B = lqa.Q[0, 0], lqa.B[0, 0]
+        closed = np.linalg.eigvalsh(np.array([[Q * B * B, SB], [SB, 0.0]]) / (1 + B * B))
+        assert cv.min_eigenvalue < 0 and closed.min() < 0
+
+
+def random_singular_lqa(rng, nx, nu, coupled):
+    """R = 0 (inputs linear in f and ℓ); S = 0 and A, B general when not ``coupled``."""
+    lqa = random_lqa(rng, nx, nu, rng.uniform(-0.2, 0.4))
+    G = rng.normal(size=(nx, nx))
+    Q = G @ G.T / nx
+    S = rng.normal(size=(nu, nx)) if coupled else np.zeros((nu, nx))
+    return LQApproximation(A=lqa.A, B=lqa.B, C=lqa.C, D=lqa.D, Q=Q, S=S.T, R=np.zeros((nu, nu)), q=lqa.q,
+                           r=lqa.r, g_bar=lqa.g_bar, x_bar=lqa.x_bar, u_bar=lqa.u_bar, lam_bar=lqa.lam_bar,
+                           mu_bar=lqa.mu_bar)
+
+
+@pytest.mark.parametrize("coupled", [True, False])
+def test_singular_random_inertia_matches_dense(coupled):
+    rng = np.random.default_rng(7 if coupled else 8)
+    checked = 0
+    for trial in range(30):
+        nx, nu = int(rng.integers(1, 4)), int(rng.integers(1, 3))
+        lqa = random_singular_lqa(rng, nx, nu, coupled)
+        for s in ("i", "ii", "iii"):
+            for N in range(1, 11):
+                neg, zero, e = _dense_inertia(brute_force_reduced_hessian(lqa, N, s))
+                nonzero = np.abs(e[np.abs(e) > 1e-8 * max(1.0, np.abs(e).max())]) if e.size else e
+                if nonzero.size and nonzero.min() < 1e-5 * max(1.0, np.abs(e).max()):
+                    continue  # an eigenvalue too close to the tolerance for a count
+                cv = lq_ocp_convexity(lqa, N, s)
+                assert (cv.n_negative, cv.n_zero) == (neg, zero), (trial, s, N, e)
+                checked += 1
+    assert checked > 400

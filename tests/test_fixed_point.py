@@ -72,9 +72,10 @@ def test_accelerated_closed_loops_end_at_the_plain_loops_fixed_point(model, sche
     b = lq.simulate_closed_loop(prob, x0, N, scheme, 400, steady_state=ss, fixed_point_tol=1e-10, accelerate=True)
     assert a.success and b.success and a.stopped_early and b.stopped_early
     assert b.jumps and b.steps < 0.5 * a.steps
-    scale = np.maximum(np.abs(ss.x), 1.0)
+    # the fixed-point test is 1e-10 of each state's range per step: both end states agree to that over 1 - r
+    scale = lq.linearize(prob, ss).scaling.x
     np.testing.assert_allclose(b.x[-1] / scale, a.x[-1] / scale, atol=1e-8)
-    assert b.deviation == pytest.approx(a.deviation, rel=1e-7, abs=1e-9)
+    assert b.deviation == pytest.approx(a.deviation, rel=1e-7, abs=1e-8 * float(np.linalg.norm(scale)))
     # every non-jump state follows from the one before by the plant (the jumps are marked)
     for j in range(1, len(b.x)):
         if j not in b.jumps:

@@ -74,14 +74,15 @@ def test_several_tolerances_share_their_distances():
 
 
 def test_several_tolerances_closed_form_scalar():
-    """x+ = x + u, |u| <= 1, x̄ = 0: d(N) = max(|x̂| - N, 0), so N(tol) = ceil(|x̂| - tol)."""
+    """x+ = x + u, |u| <= 1, x̄ = 0, x in [-10, 10]: the distance is measured in the state's range 20,
+    d(N) = max(|x̂| - N, 0) / 20, so N(tol) = ceil(|x̂| - 20 tol)."""
     prob = lq.EconomicOCP(lambda x, u: x + u, lambda x, u: x[0] ** 2 + u[0] ** 2, 1, 1,
                           x_bounds=([-10], [10]), u_bounds=([-1], [1]))
     ss = lq.solve_steady_state(prob)
-    tols = (1e-6, 0.3, 0.6, 1.7)
+    tols = (1e-6, 0.015, 0.03, 0.085)
     maps = lq.min_time_maps(prob, [[3.5], [-2.2]], 10, tols, steady_state=ss, serial=True)
     for t in tols:
-        assert [r.N for r in maps[t]] == [int(np.ceil(3.5 - t)), int(np.ceil(2.2 - t))]
+        assert [r.N for r in maps[t]] == [int(np.ceil(3.5 - 20 * t)), int(np.ceil(2.2 - 20 * t))]
 
 
 def test_a_failed_probe_at_n_max_proves_nothing():

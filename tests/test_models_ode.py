@@ -102,11 +102,12 @@ def test_integrator_object_equals_from_ode():
     np.testing.assert_allclose(oa.lam, ob.lam, atol=1e-8)
 
 
-@pytest.mark.parametrize("plugin,opts", [("cvodes", {}), ("rk", {})])
-def test_unexpandable_function_warns_once(plugin, opts):
+@pytest.mark.parametrize("plugin,advice", [("cvodes", r"CVODES integrator.*from_ode"),
+                                           ("rk", r"'rk' plugin: created with the option simplify=True")])
+def test_unexpandable_function_warns_once(plugin, advice):
     x, u = ca.MX.sym("x", 1), ca.MX.sym("u", 1)
-    F = ca.integrator(f"F{plugin}", plugin, {"x": x, "p": u, "ode": -x + u}, 0, 0.1, opts)
-    with pytest.warns(UserWarning, match=r"embedded call node.*ms per evaluation.*from_ode.*simplify=True"):
+    F = ca.integrator(f"F{plugin}", plugin, {"x": x, "p": u, "ode": -x + u}, 0, 0.1, {})
+    with pytest.warns(UserWarning, match=r"embedded call node.*ms per evaluation.*" + advice):
         prob = lq.EconomicOCP(F, lambda x, u: x[0] ** 2 + u[0] ** 2, 1, 1)
     ss = lq.solve_steady_state(prob)  # slow, but it works
     np.testing.assert_allclose(ss.x, [0.0], atol=1e-7)
@@ -210,3 +211,48 @@ def test_van_de_vusse_steady_state_against_plain_ipopt():
     np.testing.assert_allclose(ss.u[0], zr[4], rtol=1e-6)
     assert ss.u[1] == pytest.approx(0.0, abs=1e-3)  # cooling is not worth its price: bound active
     assert prob.x_names == ("c_A", "c_B", "ϑ", "ϑ_K")
+
+
+def test_call_nodes_are_named_and_advised_for_what_they_are():
+    """An interpolant inside from_ode is named as one, with advice that applies to it (it was told to write
+    the model with from_ode, which it was); the advice for a linear interpolant is checked: casadi.pw_lin
+    gives the same values and expands to SX."""
+    grid = np.linspace(0.0, 1.0, 11)
+    for plugin, said in (("bspline", "B-spline interpolant: CasADi has no SX form"),
+                         ("linear", "linear interpolant: casadi.pw_lin")):
+        F = ca.interpolant(f"table_{plugin}", plugin, [grid], grid ** 2)
+        with pytest.warns(UserWarning) as rec:
+            lq.EconomicOCP.from_ode(lambda x, u: ca.vertcat(-F(x[0]) + u[0]), lambda x, u: (x[0] - 0.5) ** 2 + u[0] ** 2,
+                                    1, 1, 0.1, x_bounds=([0], [1]), u_bounds=([0], [2]), name=f"table-{plugin}")
+        text = " ".join(str(w.message) for w in rec)
+        assert said in text and "write the model with lqempc.EconomicOCP.from_ode" not in text
+    F = ca.interpolant("table_check", "linear", [grid], grid ** 2)
+    x = ca.SX.sym("x")
+    pw = ca.Function("pw", [x], [ca.pw_lin(x, ca.DM(grid), ca.DM(grid ** 2))])
+    assert not any(pw.instruction_id(k) == ca.OP_CALL for k in range(pw.n_instructions()))
+    pts = np.linspace(0.0, 1.0, 37)
+    np.testing.assert_allclose([float(pw(p)) for p in pts], [float(F(p)) for p in pts], atol=1e-12)
+
+
+def test_an_embedded_model_remembers_its_stage_points():
+    """Each stage of a model that calls CVODES is evaluated apart and remembered: a shifted start meets
+    N - 1 of the points again, and the remembered data equal the mapped evaluation's."""
+    from lqempc.newton_stages import StageModel
+
+    prob = lq.models.cstr_cvodes()
+    ss = lq.solve_steady_state(prob)
+    N = 5
+    sm = StageModel(prob, N)
+    rng = np.random.default_rng(0)
+    X = ss.x + 0.05 * rng.normal(size=(N + 1, 2))
+    U = ss.u + rng.normal(size=(N, 1))
+    L, M = np.tile(ss.lam, (N + 1, 1)), np.zeros((N + 1, prob.ng))
+    args = (X[:N], U, L[1:], M[:N, prob.ng - prob.nh:])
+    mem = [a.copy() for a in sm._memo(*args)]
+    ref = [a.copy() for a in sm._buffered(*args)]
+    for a, b in zip(mem, ref):
+        np.testing.assert_array_equal(a, b)
+    hits = sm._memo.hits
+    shifted = (np.vstack([X[1:N], X[N:]]), np.vstack([U[1:], U[-1:]]), L[1:], M[:N, prob.ng - prob.nh:])
+    sm._memo(*shifted)
+    assert sm._memo.hits - hits == N - 1

@@ -206,7 +206,8 @@ def test_witness_check_is_registered_out_of_the_fast_set(small):
     assert holds is False and data["period"] == 2 and data["gain"] > 0.05
     assert detail.startswith("a period-2 orbit is cheaper by ")
     assert "the steady state is not the optimal operating point, so no strict dissipativity at it" in detail
-    assert data["orbit"]["period"] == 2 and data["periods"] == [2, 3, 4, 5]
+    assert data["orbit"]["period"] == 2 and data["periods"] == [2]  # the first witness ends the search
+    assert "P = 3..12 not searched (after the first cheaper orbit)" in detail
 
 
 def test_witness_true_only_with_a_global_certificate():
@@ -217,7 +218,7 @@ def test_witness_true_only_with_a_global_certificate():
     prob = lq.models.cstr()       # nonlinear: the storage is local, so at most "not proven"
     ss = lq.solve_steady_state(prob)
     holds, detail, data = steady_state_witness(prob, ss, lq.linearize(prob, ss), local_margin=0.8)
-    assert holds is None and "locally optimal" in detail and "P = 2..5" in data["searched"]
+    assert holds is None and "locally optimal" in detail and "P = 2..12" in data["searched"]
 
 
 @pytest.mark.parametrize("name", ["cstr", "cstr_chain", "van_de_vusse", "williams_otto", "ethylene_oxide",
@@ -230,6 +231,49 @@ def test_no_orbit_beats_the_dissipative_models(name):
     assert res.success and not res.beats, res.message
     assert res.orbit.period == 1 and res.successes >= len(res.periods)
     assert all(r["gain"] is None or not np.isfinite(r["gain"]) or r["gain"] <= res.tol for r in res.records)
+
+
+def test_witness_with_a_period_ten_orbit():
+    """The oscillator's best orbit has period 10 and none of period ≤ 6 beats x̄ = 0: the check finds a
+    witness within P ≤ 12 (it stopped at P = 5 before), names the periods searched, and the witness is
+    verified here: the orbit closes under the model's own map and its average cost is below ℓ(x̄, ū)."""
+    from data.hostile_models import oscillator
+
+    prob = oscillator()
+    ss = lq.solve_steady_state(prob)
+    np.testing.assert_allclose(ss.x, 0, atol=1e-8)
+    holds, detail, data = steady_state_witness(prob, ss, lq.linearize(prob, ss))
+    assert holds is False and 7 <= data["period"] <= 12 and "searched P = 2.." in detail
+    assert lq.best_periodic_operation(prob, range(2, 6), steady_state=ss, n_phases=2).beats is False
+    orb = data["orbit"]
+    x, u = np.asarray(orb["x"]), np.asarray(orb["u"])
+    nxt = np.array([np.array(prob.f(x[k], u[k])).ravel() for k in range(len(x))])
+    np.testing.assert_allclose(nxt, np.roll(x, -1, axis=0), atol=1e-8)
+    avg = np.mean([float(prob.ell(x[k], u[k])) for k in range(len(x))])
+    assert avg < ss.cost - 1e-4
+    best = lq.best_periodic_operation(prob, range(2, 13), steady_state=ss, n_phases=2)
+    assert best.orbit.period == 10 and best.orbit.minimal_period == 10
+
+
+def test_orbits_are_reported_with_their_minimal_period():
+    """Nothing beats the reactor's steady state: a search over P = 2..4 returns the steady state itself,
+    period 1 (it returned the steady state twice as a period-2 orbit), and every record names the minimal
+    period; the oscillator's period-10 orbit found by a P = 20 solve is reported with period 10."""
+    from data.hostile_models import oscillator
+
+    prob = lq.models.cstr()
+    ss = lq.solve_steady_state(prob)
+    res = lq.best_periodic_operation(prob, range(2, 5), steady_state=ss, n_phases=2)
+    assert not res.beats and res.orbit.period == 1 and res.orbit.x.shape == (1, 2)
+    np.testing.assert_allclose(res.orbit.x[0], ss.x, atol=1e-6)
+    assert all(r["minimal_period"] == 1 for r in res.records)
+    osc = oscillator()
+    ten = lq.solve_periodic_orbit(osc, 10, n_phases=2)
+    twenty = lq.solve_periodic_orbit(osc, 20, initial_guesses=[(np.tile(ten.x, (2, 1)), np.tile(ten.u, (2, 1)))])
+    assert twenty.period == 20 and twenty.minimal_period == 10
+    red = twenty.reduced()
+    assert red.period == 10 and red.x.shape == (10, 2)
+    assert red.average_cost == pytest.approx(ten.average_cost, abs=1e-9)
 
 
 # -- the time-varying schemes --------------------------------------------------------------------------------------

@@ -8,6 +8,9 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
+import lqempc as lq
 
 MODELS = str(pathlib.Path(__file__).parent / "data" / "hostile_models.py")
 
@@ -207,3 +210,47 @@ def test_slow_mode_closed_loops_run_long_enough(tmp_path):
     assert iii["deviation"] == iii["deviation_by_N"][str(iii["N_min"])]  # the deviation at that N
     assert "takes about 360 steps" in (out / "report.md").read_text()  # log(1e-8)/log(0.95) = 359.1
 
+
+
+def _table1_only(prob, out):
+    """Table 1's stages alone (steady state, min-time, the three sweeps) on a small grid, in this process."""
+    from lqempc.reproduce import StudySettings
+    from lqempc.study import STAGES, StudyContext, run_stages
+
+    st = StudySettings.make(quick=True)
+    st.grid, st.cl_states_i, st.N_ii, st.N_iii, st.tol_sweep = 5, 2, (1, 2, 3), (1, 2), ()
+    wanted = {"steady state", "min-time (i)", "closed loops (i)", "closed loops (ii)", "closed loops (iii)"}
+    from lqempc.parallel import study_executor
+
+    with study_executor(2) as ex:
+        ctx = StudyContext(prob=prob, settings=st, out=out, quiet=True, executor=ex, rep={})
+        out.mkdir(parents=True, exist_ok=True)
+        run_stages(ctx, [s for s in STAGES if s.name in wanted])
+    assert all(v["status"] == "done" for v in ctx.rep["stages"].values()), ctx.rep["stages"]
+    return ctx.rep["table1"]
+
+
+def test_table1_does_not_depend_on_units(tmp_path):
+    """The jacketed CSTR in K, kJ/h and hours, and in mK, J/h and minutes (the same discrete model up to those
+    factors): the same Table 1 — the horizons exactly, the deviations (in the state box's units) to 1 %, or
+    both below ρ. Before, scheme (i) read 16 in mK against 8 in K (an absolute |x_N − x̄| ≤ 1e-6) and
+    scheme (ii)'s ρ(2) 0.0035 against 0.0058 (Newton–Riccati's weak-row test in absolute units and a
+    cycling loop read at its last step)."""
+    from data.hostile_models import jacketed_cstr_units
+
+    a = _table1_only(lq.models.jacketed_cstr(), tmp_path / "K")
+    b = _table1_only(jacketed_cstr_units(), tmp_path / "mK")
+    for s in ("i", "ii", "iii"):
+        assert a[s].get("N_min") == b[s].get("N_min"), (s, a[s], b[s])
+    assert a["i"]["feasible_states"] == b["i"]["feasible_states"] > 0
+    assert (a["i"]["deviation"] or 0) < 1e-8 and (b["i"]["deviation"] or 0) < 1e-8
+    ra = {d["N"]: (d["rho"], d["unsettled"]) for d in a["ii"]["deviations"]}
+    rb = {d["N"]: (d["rho"], d["unsettled"]) for d in b["ii"]["deviations"]}
+    assert ra.keys() == rb.keys()
+    for N in ra:
+        (x, ua), (y, ub) = ra[N], rb[N]
+        assert ua == ub, N
+        # a loop that settles at a fixed point ends at the same point; one that never settles (here N = 2 cycles
+        # on T = T_max and amplifies round-off by about 1.2 a step) is judged by its envelope, the same to 5 %
+        rel = 0.05 if ua else 1e-6
+        assert (x == y == np.inf) or abs(x - y) <= rel * x, (N, x, y, ua)

@@ -108,6 +108,10 @@ class PeriodicOrbit(Result):
         a time-varying scheme refuses an orbit of another model.
     model_name : str
     x_names, u_names : tuple of str
+    minimal_period : int
+        The least ``d`` dividing ``P`` with ``x̄_{k+d} = x̄_k`` and ``ū_{k+d} = ū_k``
+        (to :data:`VERIFY_TOL` of each variable's scale); :meth:`reduced` is the
+        orbit over it.
 
     Notes
     -----
@@ -158,8 +162,29 @@ class PeriodicOrbit(Result):
     model_name: str = ""
     x_names: tuple = ()
     u_names: tuple = ()
+    minimal_period: int = 0
 
     _exclude = ("starts",)
+
+    def reduced(self) -> "PeriodicOrbit":
+        """The orbit over its minimal period (itself where that is ``period``): a steady state solved as a
+        period-2 problem is the period-1 orbit, a period-5 orbit found at ``P = 10`` has period 5.
+
+        Examples
+        --------
+        >>> import lqempc as lq
+        >>> orb = lq.solve_periodic_orbit(lq.models.cstr(), 2)
+        >>> orb.period, orb.minimal_period, orb.reduced().period
+        (2, 1, 1)
+        """
+        from dataclasses import replace
+
+        d = self.minimal_period
+        if not 0 < d < self.period:
+            return self
+        return replace(self, period=d, x=self.x[:d].copy(), u=self.u[:d].copy(), lam=self.lam[:d].copy(),
+                       mu=self.mu[:d].copy(), minimal_period=d,
+                       message=f"{self.message}; found as a period-{self.period} orbit, minimal period {d}")
 
     def index(self, k: int, n: int = 1) -> np.ndarray:
         """Orbit indices ``(k + j) mod P``, ``j = 0..n-1``."""
@@ -341,4 +366,23 @@ def _best(prob, nlp, ss, results: list, common: dict) -> PeriodicOrbit:
         msg += f"; verification failed (tolerance {VERIFY_TOL:g} of the orbit's scale)"
     return PeriodicOrbit(x=X, u=U, lam=lam, mu=mu, average_cost=avg, gain=gain, success=ok,
                          status=Status.SOLVED if ok else Status.INEXACT, message=msg, steady_state_cost=ell_bar,
-                         gain_reference=ref, verification=ver, **common)
+                         gain_reference=ref, verification=ver, minimal_period=minimal_period(prob, ss, X, U),
+                         **common)
+
+
+def minimal_period(prob: EconomicOCP, ss: Optional[SteadyState], X: np.ndarray, U: np.ndarray) -> int:
+    """The least divisor ``d`` of ``P = len(X)`` with ``X``, ``U`` ``d``-periodic, to :data:`VERIFY_TOL` of
+    each variable's scale (:mod:`lqempc.scaling`; ones without a steady state)."""
+    P = X.shape[0]
+    if ss is not None and ss.success:
+        from ..lq import linearize
+
+        sc = linearize(prob, ss).scaling
+        sx, su = sc.x, sc.u
+    else:
+        sx, su = np.ones(prob.nx), np.ones(prob.nu)
+    for d in range(1, P):
+        if P % d == 0 and np.all(np.abs(np.roll(X, -d, axis=0) - X) <= VERIFY_TOL * sx) and np.all(
+                np.abs(np.roll(U, -d, axis=0) - U) <= VERIFY_TOL * su):
+            return d
+    return P

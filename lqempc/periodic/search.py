@@ -30,8 +30,9 @@ class PeriodicSearch(Result):
         cheaper by more than ``tol``.
     periods : tuple of int
     records : tuple of dict
-        Per period: ``period``, ``starts``, ``successes`` (starts Ipopt solved),
-        ``verified``, ``average_cost``, ``gain``, ``status``.
+        Per period searched: ``period``, ``starts``, ``successes`` (starts
+        Ipopt solved), ``verified``, ``average_cost``, ``gain``, ``status``,
+        ``minimal_period`` (of the best orbit found at that period).
     starts, successes : int
         Totals over the periods.
     beats : bool
@@ -41,6 +42,11 @@ class PeriodicSearch(Result):
         At least one orbit was found and verified.
     status : Status
     message : str
+    skipped : tuple of int
+        Periods not searched: beyond ``max_starts``, or after the first
+        witness (``stopped``).
+    stopped : bool
+        The search stopped at its first orbit cheaper than the steady state.
 
     Examples
     --------
@@ -61,6 +67,8 @@ class PeriodicSearch(Result):
     status: Status
     message: str
     orbits: tuple = field(default=(), repr=False)
+    skipped: tuple = ()
+    stopped: bool = False
 
     _exclude = ("orbits",)
 
@@ -69,12 +77,23 @@ class PeriodicSearch(Result):
         return self.orbit.gain if self.orbit is not None else float("nan")
 
     def searched(self) -> str:
-        """One sentence: the periods, starts and successes of the search."""
-        ps = list(self.periods)
-        span = (f"P = {ps[0]}..{ps[-1]}" if ps == list(range(ps[0], ps[-1] + 1)) and len(ps) > 2
-                else "P = " + ", ".join(map(str, ps)))
-        return (f"{span}: {self.starts} starts (the steady state, phase-shifted sinusoids over the input box and "
-                f"the best orbits of the divisors of P, repeated), {self.successes} converged")
+        """One sentence: the periods, starts and successes of the search, and the periods left out."""
+        out = (f"{_span(self.periods)}: {self.starts} starts (the steady state, phase-shifted sinusoids over the "
+               f"input box and the best orbits of the divisors of P, repeated), {self.successes} converged")
+        if self.skipped:
+            why = "after the first cheaper orbit" if self.stopped else "beyond the budget of starts"
+            out += f"; {_span(self.skipped)} not searched ({why})"
+        return out
+
+
+def _span(periods) -> str:
+    """``"P = 2..12"`` for a run of periods, ``"P = 2, 5"`` otherwise (``"no period"`` when empty)."""
+    ps = list(periods)
+    if not ps:
+        return "no period"
+    if ps == list(range(ps[0], ps[-1] + 1)) and len(ps) > 2:
+        return f"P = {ps[0]}..{ps[-1]}"
+    return "P = " + ", ".join(map(str, ps))
 
 
 def as_periods(periods: Iterable) -> tuple:
@@ -106,7 +125,8 @@ def _seeds(prob, P: int, x0, found: dict, n_phases: int) -> list:
 
 def best_periodic_operation(prob: EconomicOCP, periods: Iterable = range(1, 21), *,
                             steady_state: Optional[SteadyState] = None, n_phases: int = 4,
-                            tol: float = GAIN_TOL) -> PeriodicSearch:
+                            tol: float = GAIN_TOL, max_starts: Optional[int] = None,
+                            stop_at_witness: bool = False) -> PeriodicSearch:
     r"""The cheapest periodic operation over ``periods`` (``P = 1`` is the steady-state problem).
 
     Parameters
@@ -121,12 +141,22 @@ def best_periodic_operation(prob: EconomicOCP, periods: Iterable = range(1, 21),
     tol : float
         A longer orbit replaces a shorter one, and beats the steady state,
         only with a gain larger by more than ``tol`` (:attr:`PeriodicOrbit.gain`).
+    max_starts : int, optional
+        A budget of starts (Ipopt solves) over the whole search: periods
+        whose starts would exceed it are not searched, and the result says
+        which (``skipped``).
+    stop_at_witness : bool
+        Stop after the first period with an orbit cheaper than the steady
+        state (a witness against optimal steady-state operation, not the best).
 
     Returns
     -------
     PeriodicSearch
         A search in which no orbit converged and verified has
-        ``success=False`` and the solvers' status.
+        ``success=False`` and the solvers' status.  Every orbit is reported
+        with its minimal period (:meth:`PeriodicOrbit.reduced`): nothing
+        cheaper than the steady state gives the period-1 orbit, whatever
+        periods were searched.
 
     Notes
     -----
@@ -134,7 +164,10 @@ def best_periodic_operation(prob: EconomicOCP, periods: Iterable = range(1, 21),
     over the input box (:func:`lqempc.periodic.guesses.sinusoidal_guesses`)
     and the best orbit of each divisor ``d > 1`` of ``P`` gone round ``P/d``
     times, so that a period never does worse than its divisors; one shared
-    CasADi solver per period (:func:`lqempc.periodic.nlp.orbit_nlp`).
+    CasADi solver per period (:func:`lqempc.periodic.nlp.orbit_nlp`).  A
+    ``P``-solve whose best orbit has a smaller minimal period ``d`` is also a
+    ``d``-solve: it replaces the orbit of ``d`` where it is cheaper, and so
+    seeds the multiples of ``d`` searched later.
 
     Examples
     --------
@@ -150,25 +183,40 @@ def best_periodic_operation(prob: EconomicOCP, periods: Iterable = range(1, 21),
     ps = as_periods(periods)
     ss = steady_state if steady_state is not None else _steady_state_or_none(prob)
     x0 = ss.x if ss is not None and ss.success else None
-    found, records = {}, []
+    found, records, done, skipped, used = {}, [], [], [], 0
     for P in ps:
         guesses = [(X, U if U is not None else np.tile(ss.u, (P, 1))) for X, U in _seeds(prob, P, x0, found,
                                                                                         n_phases)]
+        if max_starts is not None and used + len(guesses) > max_starts:
+            skipped.append(P)
+            continue
         orb = solve_periodic_orbit(prob, P, steady_state=ss, initial_guesses=guesses)
+        used += len(orb.starts)
         found[P] = orb
+        done.append(P)
+        red = orb.reduced()
+        if red.period < P and red.success and (red.period not in found or not found[red.period].success
+                                               or red.average_cost < found[red.period].average_cost):
+            found[red.period] = red  # the P-solve is also a solve of its minimal period
         records.append({"period": P, "starts": len(orb.starts), "successes": sum(s["success"] for s in orb.starts),
                         "verified": orb.success, "average_cost": orb.average_cost, "gain": orb.gain,
-                        "status": str(orb.status)})
-    return _summary(ps, found, records, tol)
+                        "status": str(orb.status), "minimal_period": orb.minimal_period or P})
+        if stop_at_witness and orb.success and np.isfinite(orb.gain) and orb.gain > tol:
+            skipped += [q for q in ps if q > P]
+            break
+    return _summary(tuple(done), found, records, tol, tuple(skipped), stop_at_witness)
 
 
-def _summary(ps: tuple, found: dict, records: list, tol: float) -> PeriodicSearch:
+def _summary(ps: tuple, found: dict, records: list, tol: float, skipped: tuple = (),
+             stopped: bool = False) -> PeriodicSearch:
     starts, successes = sum(r["starts"] for r in records), sum(r["successes"] for r in records)
-    good = [found[P] for P in ps if found[P].success]
+    orbits = tuple(found[P] for P in ps)
+    good = sorted({id(o): o for o in (found[P].reduced() for P in found) if o.success}.values(),
+                  key=lambda o: o.period)
     common = dict(periods=ps, records=tuple(records), starts=starts, successes=successes, tol=tol,
-                  orbits=tuple(found[P] for P in ps))
+                  orbits=orbits, skipped=skipped, stopped=bool(stopped and skipped))
     if not good:
-        st = sorted({r["status"] for r in records})
+        st = sorted({r["status"] for r in records}) or ["not_computed"]
         return PeriodicSearch(None, beats=False, success=False, status=Status(st[0]) if len(st) == 1 else Status.FAILED,
                               message=f"no orbit converged and verified for P in {list(ps)} ({starts} starts): "
                                       + ", ".join(st), **common)

@@ -17,8 +17,10 @@ from .search import PeriodicSearch, best_periodic_operation
 
 __all__ = ["steady_state_witness", "CHECK_PERIODS", "exact_lq"]
 
-#: periods searched by the check unless it is given others (cheap: a few solves of small NLPs per period)
-CHECK_PERIODS = (2, 3, 4, 5)
+#: periods searched by the check unless it is given others: a few solves of small NLPs per period
+CHECK_PERIODS = tuple(range(2, 13))
+#: the check's budget of starts (Ipopt solves) over all its periods; P = 2..12 takes 45
+CHECK_MAX_STARTS = 48
 
 
 def exact_lq(prob: EconomicOCP) -> bool:
@@ -73,7 +75,9 @@ def steady_state_witness(prob: EconomicOCP, ss: SteadyState, lqa, *, periods=Non
         ``False`` when an orbit is cheaper than ``ℓ(x̄, ū)`` beyond the search's
         tolerance (the witness, with its period, gain and the orbit in ``data``);
         ``True`` only when a certificate proves optimal steady-state operation
-        globally; ``None`` otherwise, with what was searched.
+        globally; ``None`` otherwise, with what was searched.  The search
+        stops at its first witness (the periods after it are named as not
+        searched) and within :data:`CHECK_MAX_STARTS` solves.
 
     Examples
     --------
@@ -83,17 +87,20 @@ def steady_state_witness(prob: EconomicOCP, ss: SteadyState, lqa, *, periods=Non
     >>> ss = lq.solve_steady_state(prob)
     >>> holds, detail, data = steady_state_witness(prob, ss, lq.linearize(prob, ss))
     >>> holds, data["periods"], data["successes"]
-    (None, [2, 3, 4, 5], 13)
+    (None, [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12], 45)
     """
     search = periods if isinstance(periods, PeriodicSearch) else best_periodic_operation(
-        prob, periods if periods is not None else CHECK_PERIODS, steady_state=ss, n_phases=2)
+        prob, periods if periods is not None else CHECK_PERIODS, steady_state=ss, n_phases=2,
+        max_starts=CHECK_MAX_STARTS, stop_at_witness=True)
     data = {"searched": search.searched(), "periods": list(search.periods), "records": list(search.records),
             "starts": search.starts, "successes": search.successes, "tol": search.tol}
     if search.beats:
         o = search.orbit
         data.update(period=o.period, gain=o.gain, orbit=o.to_dict())
-        return False, (f"a period-{o.period} orbit is cheaper by {100 * o.gain:.3g} %: the steady state is not the "
-                       "optimal operating point, so no strict dissipativity at it (searched "
+        first = "; the search stopped at this first witness, a longer period may be cheaper still" if \
+            search.stopped else ""
+        return False, (f"a period-{o.period} orbit is cheaper by {100 * o.gain:.3g} %{first}: the steady state is "
+                       "not the optimal operating point, so no strict dissipativity at it (searched "
                        f"{search.searched()}; the orbit closes by simulation to {o.verification['closure']:.1e} "
                        f"and its KKT residual is {o.verification['kkt']:.1e})."), data
     if not search.success:
@@ -101,7 +108,9 @@ def steady_state_witness(prob: EconomicOCP, ss: SteadyState, lqa, *, periods=Non
     why = _global_certificate(prob, lqa)
     if why is not None:
         return True, f"{why}; no orbit was cheaper either ({search.searched()}).", data
-    local = (f"; the quadratic storage (margin {local_margin:.3g}) proves only that the steady state is locally "
-             "optimal" if local_margin is not None and local_margin > 0 else "")
+    how = ("the critical cone {0} of the active rows" if local_margin == float("inf") else
+           f"the quadratic storage (margin {local_margin:.3g})" if local_margin is not None else "")
+    local = (f"; {how} proves only that the steady state is locally optimal"
+             if local_margin is not None and local_margin > 0 else "")
     return None, (f"no periodic orbit is cheaper than ℓ(x̄, ū) ({search.searched()}){local}; a longer period or "
                   "another start may still be, so optimal steady-state operation is not proven."), data

@@ -99,8 +99,8 @@ def lq_vs_nl(rep, paper):
             continue
         o, oc = d["order"], d.get("outcomes", {})
         slope = lambda k: num(o[k], 3) if o.get(k) is not None and np.isfinite(o[k]) else oc.get(k, "—")
-        out = d.get("outcome", "")
-        if out == "exact" and d.get("max_error") is not None:
+        out = d.get("described", d.get("outcome", ""))
+        if d.get("outcome") == "exact" and d.get("max_error") is not None:
             out += f" (largest scaled error {num(d['max_error'], 2)})"
         lam = " (mod unobservable)" if d.get("mod_unobservable") else ""
         rows.append([f"({s})", out, slope("x"), slope("u"), slope("lam") + lam, d["failures"]])

@@ -31,9 +31,10 @@ def _row_i(i: dict) -> tuple:
     kind = _KIND.get(i.get("sampling", "grid"), i.get("sampling", ""))
     feas = f"{i.get('feasible_states', 0)} of {plural(i.get('sampled_states', 0), kind + ' state')}"
     if i.get("N_min") is None:
-        return f"— (x̄ reached from none of the {feas}, tol {i['tol']:.0e})", "—"
+        return f"— (x̄ reached from none of the {feas}, tol {i['tol']:.0e} of each state's range)", "—"
     loops = i.get("closed_loops", 0)
-    return (f"{i['N_min']} (tol {i['tol']:.0e}: the largest minimal time over the {feas} that reach x̄; "
+    return (f"{i['N_min']} (tol {i['tol']:.0e} of each state's range: the largest minimal time over the {feas} "
+            "that reach x̄; "
             f"closed loops from the {plural(loops, 'hardest state')})", num(i.get("deviation")))
 
 
@@ -47,14 +48,23 @@ def fit_text(fit: dict) -> str:
     return s
 
 
+def _infeasible(row: dict) -> str:
+    """``"; infeasible from 1 of 2 states"`` where some closed loops' first OCPs failed at every N."""
+    n, f = row.get("states"), row.get("feasible_states")
+    if n is None or f is None or f >= n:
+        return ""
+    return f"; the OCP is infeasible from {n - f} of {plural(n, 'initial state')} at every N tried"
+
+
 def _row_ii(ii: dict) -> tuple:
     if not ii:
         return NC, NC
     th, Ns = ii.get("threshold", 0.1), [d["N"] for d in ii.get("deviations", [])]
     if ii.get("N_min") is None:
-        first = f"— (ρ(N) > {num(th)} of the state box at N = {max(Ns)})" if Ns else "—"
+        first = (f"none for N ≤ {max(Ns)} (ρ(N) > {num(th)} of the state box at N = {max(Ns)}{_infeasible(ii)})"
+                 if Ns else "none: no horizon tried")
     else:
-        first = f"N ≥ {ii['N_min']} (ρ(N) ≤ {num(th)} of the state box from N = {ii['N_min']} on)"
+        first = f"N ≥ {ii['N_min']} (ρ(N) ≤ {num(th)} of the state box from N = {ii['N_min']} on{_infeasible(ii)})"
     return first, fit_text(ii.get("fit", {}))
 
 
@@ -62,8 +72,10 @@ def _row_iii(iii: dict) -> tuple:
     if not iii:
         return NC, NC
     if iii.get("N_min") is None:
-        return f"— ({iii.get('reason', 'no N of the sweep reaches ρ')})", "—"
-    return f"{iii['N_min']} (ρ = {iii['rho']:.0e})", num(iii.get("deviation"))
+        Ns = sorted(int(k) for k in iii.get("deviation_by_N", {}))
+        tried = f"none for N ≤ {Ns[-1]}" if Ns else "none"
+        return f"{tried} ({iii.get('reason', 'no N of the sweep reaches ρ')}{_infeasible(iii)})", "—"
+    return f"{iii['N_min']} (ρ = {iii['rho']:.0e}{_infeasible(iii)})", num(iii.get("deviation"))
 
 
 def table1_markdown(rep: dict, paper: bool) -> str:
@@ -91,7 +103,8 @@ def _meaning(rep: dict) -> list[str]:
         r = cl.get("slowest_mode")
         L[0] += f" Closed loops ran up to {cl['steps']} steps, stopping early at a fixed point"
         if cl.get("accelerated"):
-            L[0] += (f" (a step moving the state by at most {cl.get('fixed_point_tol', 1e-10):.0e}), reached by "
+            L[0] += (f" (a step moving each state by at most {cl.get('fixed_point_tol', 1e-10):.0e} of its range), "
+                     "reached by "
                      "Steffensen's acceleration where a loop converges along real modes (its limit extrapolated, "
                      "then verified by that step: lqempc.fixed_point)")
         if r is not None and np.isfinite(r) and 0 < r < 1:
@@ -130,6 +143,11 @@ def _rho_table(rep: dict, paper: bool) -> list[str]:
     if fit.get("misses"):
         L += [f"**Warning.** The fit misses its points by up to {num(fit['max_ratio'], 2)}× (more than 2×): "
               "ρ(N) does not decay exponentially in N over this sweep.", ""]
+    loose = [f"N = {x['N']} ({x['unsettled']})" for x in d if x.get("unsettled")]
+    if loose:
+        L += [f"Closed loops that never settled at a fixed point (they cycle, or had not converged), counted per N: "
+              f"{', '.join(loose)}; their ρ is the envelope of their last 12 states, not the state they ended in.",
+              ""]
     return L
 
 
@@ -142,7 +160,7 @@ def _tolerance_table(rep: dict, not_computed: str) -> list[str]:
          f"{samp.get('count', '?')} initial states; {samp.get('note', 'state box')}):", ""]
     rows = [[f"{d['tol']:.0e}", f"{d['feasible']} of {d['of']}", num(d["N_max_feasible"]),
              num(d.get("proved_unreachable"))] for d in rep["min_time_tolerance"]]
-    L += table(["tol on |x_N − x̄|∞", "feasible states", "largest N over feasible states",
+    L += table(["tol on max_i |x_N,i − x̄_i| / range_i", "feasible states", "largest N over feasible states",
                 "proved out of reach without an NLP"], rows) + [""]
     return L + _planes_note(rep.get("invariant_planes"))
 

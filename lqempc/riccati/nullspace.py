@@ -47,9 +47,8 @@ class RiccatiResult:
         Eigenvalues of the stage pivots, stage ``0`` first (empty arrays where
         the terminal constraint leaves no free input at that stage).
     n_negative, n_zero : int
-        Negative and (numerically) zero pivot eigenvalues: by Sylvester's law
-        of inertia those of the reduced Hessian, as long as no pivot is
-        singular (``n_zero = 0``).
+        Negative and zero eigenvalues of the reduced Hessian, counted exactly
+        also where a pivot is singular (see ``n_coupled``).
     dim : int
         Dimension of the null space of the equality constraints.
     reach_constraints : ndarray, shape (m, nx)
@@ -62,6 +61,11 @@ class RiccatiResult:
         Absolute threshold used for zero pivots.
     gains : tuple of (ndarray, ndarray)
         ``(K_k, k_k)`` of every stage, ``k = 0..N-1``: ``Δu_k = K_k Δx_k + k_k``.
+    n_coupled : int
+        Zero pivot directions coupled to the earlier stages: each makes one
+        negative and one positive eigenvalue of the reduced Hessian (a
+        hyperbolic pair), so that ``n_negative`` counts them although no pivot
+        eigenvalue is negative.
 
     Examples
     --------
@@ -86,6 +90,7 @@ class RiccatiResult:
     k: np.ndarray
     tolerance: float
     gains: tuple = ()
+    n_coupled: int = 0
 
     @property
     def strictly_convex(self) -> bool:
@@ -125,6 +130,63 @@ def _orthonormal_rows(M: np.ndarray, rtol: float) -> np.ndarray:
     _, sv, Vt = np.linalg.svd(M, full_matrices=False)
     rank = int((sv > rtol * max(1.0, sv.max())).sum())
     return Vt[:rank]
+
+
+def _add_rows(D: np.ndarray, M: np.ndarray, atol: float) -> np.ndarray:
+    """Orthonormal rows spanning ``D`` (orthonormal) and the part of ``M`` outside its row space.
+
+    A row of ``M`` counts where it exceeds ``atol`` off the row space of ``D``: the coupling of a zero
+    pivot to the state then makes an eigenvalue of the reduced Hessian of size about ``‖m‖²/‖W‖`` of
+    either sign, and ``atol = √(tol·‖W‖)`` is where that exceeds the pivots' zero tolerance.
+    """
+    if M.shape[0] == 0:
+        return D
+    Mp = M - (M @ D.T) @ D if D.shape[0] else M
+    _, sv, Vt = np.linalg.svd(Mp, full_matrices=False)
+    new = Vt[:int((sv > atol).sum())]
+    return np.vstack([D, new]) if new.shape[0] else D
+
+
+@dataclass(frozen=True)
+class _Stage:
+    """One stage of the null-space recursion: ``u = K0 x + T v``, the pivot ``Hvv`` and its neighbours."""
+
+    K0: np.ndarray
+    T: np.ndarray
+    D_next: np.ndarray
+    Hvv: np.ndarray
+    Hvx: np.ndarray
+    Hxx: np.ndarray
+    gv: np.ndarray
+    gx: np.ndarray
+
+    def eigen(self) -> tuple:
+        """Eigenvalues and eigenvectors of the pivot (a 1×1 pivot without LAPACK)."""
+        m = self.T.shape[1]
+        if m == 1:
+            return self.Hvv.reshape(1).copy(), np.ones((1, 1))
+        if m == 0:
+            return np.zeros(0), np.zeros((0, 0))
+        return np.linalg.eigh(0.5 * (self.Hvv + self.Hvv.T))
+
+
+def _stage(lqa: LQApproximation, D: np.ndarray, P: np.ndarray, p: np.ndarray) -> _Stage:
+    """The stage problem in ``(x, v)`` given the cost-to-go ``(P, p)`` valid on ``{D x⁺ = 0}``."""
+    A, B, W, w, nx, nu = lqa.A, lqa.B, lqa.W, lqa.w, lqa.nx, lqa.nu
+    if D.shape[0]:
+        U1, U2, V1, T, sv = _split_range(D @ B, RANK_RTOL)
+        K0 = -V1 @ ((U1.T @ D @ A) / sv[:, None])
+        D_next = _orthonormal_rows(U2.T @ D @ A, RANK_RTOL)
+        Ex = np.vstack([np.eye(nx), K0])
+        Ev = np.vstack([np.zeros((nx, T.shape[1])), T])
+        Ax, Bv = A + B @ K0, B @ T
+        return _Stage(K0, T, D_next, Ev.T @ W @ Ev + Bv.T @ P @ Bv, Ev.T @ W @ Ex + Bv.T @ P @ Ax,
+                      Ex.T @ W @ Ex + Ax.T @ P @ Ax, Ev.T @ w + Bv.T @ p, Ex.T @ w + Ax.T @ p)
+    # no constraint left to propagate: K0 = 0, T = I, the textbook recursion
+    Q, S, R, q, r = W[:nx, :nx], W[nx:, :nx], W[nx:, nx:], w[:nx], w[nx:]
+    PA, PB = P @ A, P @ B
+    return _Stage(np.zeros((nu, nx)), np.eye(nu), D, R + B.T @ PB, S + B.T @ PA, Q + A.T @ PA,
+                  r + B.T @ p, q + A.T @ p)
 
 
 def recursion_for(lqa: LQApproximation, N: int, scheme) -> RiccatiResult:
@@ -172,7 +234,26 @@ def riccati_recursion(lqa: LQApproximation, N: int, scheme) -> RiccatiResult:
     the null space of the equality constraints, and eliminating :math:`v`
     stage by stage is a congruence (block :math:`LDL^\top`), so the reduced
     Hessian is positive definite iff every :math:`H_{vv}` is, and its inertia
-    is the sum of the pivots' inertias.
+    is the sum of the pivots' inertias as long as no pivot is singular.
+
+    A singular pivot (a singular OCP: the input enters ``f`` and ``ℓ``
+    linearly, ``R = 0``) is not the end of the count.  In the eigenbasis of
+    :math:`H_{vv}` its zero directions :math:`b` enter the stage problem only
+    as :math:`b^\top M x` with :math:`M = V_0^\top H_{vx}`.  With the earlier
+    variables :math:`y` and :math:`x_k = L y`, the reduced Hessian is congruent
+    to :math:`\begin{bmatrix} G & (ML)^\top \\ ML & 0 \end{bmatrix}` plus the
+    regular pivots, and by Gould's theorem its inertia is
+    :math:`\operatorname{In}(Z^\top G Z) + (r, r, z - r)` with :math:`z` the
+    zero directions, :math:`r = \operatorname{rank}(ML)` and :math:`Z` a basis
+    of :math:`\ker ML`.  So the rows :math:`M x = 0` join :math:`D` as a
+    constraint on the earlier stages (a row counts where its part outside the
+    rows of :math:`D` exceeds :math:`\sqrt{\mathrm{tol}\,\|W\|}`, where the
+    pair's eigenvalue :math:`\approx -\|m\|^2/\|W\|` exceeds the zero
+    tolerance), the recursion continues on the rest, and :math:`\sum r` is the
+    number of variables the added rows remove: every coupled zero direction is
+    one negative and one positive eigenvalue, an uncoupled one a zero.
+    Example: at ``N = 2`` with ``nx = nu = 1`` and ``R = 0`` the reduced Hessian
+    of scheme (ii) is ``[[Q B², S B], [S B, 0]]``, indefinite iff ``S B ≠ 0``.
 
     Examples
     --------
@@ -185,59 +266,46 @@ def riccati_recursion(lqa: LQApproximation, N: int, scheme) -> RiccatiResult:
     """
     N = check_horizon(N)
     s = as_scheme(scheme)
-    A, B, W, w = lqa.A, lqa.B, lqa.W, lqa.w
     nx, nu = lqa.nx, lqa.nu
-    tol = PIVOT_RTOL * max(1.0, float(np.linalg.norm(W, 2)))
-    P, p = lqa.terminal_cost(s)
-    P, p = P.astype(float), p.astype(float)
+    scale = max(1.0, float(np.linalg.norm(lqa.W, 2)))
+    tol = PIVOT_RTOL * scale
+    P, p = (a.astype(float) for a in lqa.terminal_cost(s))
     D = np.eye(nx) if s is Scheme.TERMINAL_EQUALITY else np.zeros((0, nx))
-    pivots, n_neg, n_zero, dim = [], 0, 0, 0
-    K = np.zeros((nu, nx))
-    kff = np.zeros(nu)
+    D_reach, dim = D, 0  # the terminal constraint alone: reachability and the reduced Hessian's size
+    pivots, n_neg, n_nonzero, n_null = [], 0, 0, 0
+    K, kff = np.zeros((nu, nx)), np.zeros(nu)
     gains = []
-    Q, S, R, q, r = W[:nx, :nx], W[nx:, :nx], W[nx:, nx:], w[:nx], w[nx:]
     for _ in range(N):
-        if D.shape[0]:
-            U1, U2, V1, T, sv = _split_range(D @ B, RANK_RTOL)
-            K0 = -V1 @ ((U1.T @ D @ A) / sv[:, None])
-            D_next = _orthonormal_rows(U2.T @ D @ A, RANK_RTOL)
-            Ex = np.vstack([np.eye(nx), K0])
-            Ev = np.vstack([np.zeros((nx, T.shape[1])), T])
-            Ax, Bv = A + B @ K0, B @ T
-            Hvv = Ev.T @ W @ Ev + Bv.T @ P @ Bv
-            Hvx = Ev.T @ W @ Ex + Bv.T @ P @ Ax
-            Hxx = Ex.T @ W @ Ex + Ax.T @ P @ Ax
-            gv, gx = Ev.T @ w + Bv.T @ p, Ex.T @ w + Ax.T @ p
-        else:  # no constraint left to propagate: K0 = 0, T = I, the textbook recursion
-            K0, T, D_next = np.zeros((nu, nx)), np.eye(nu), D
-            PA, PB = P @ A, P @ B
-            Hvv, Hvx, Hxx = R + B.T @ PB, S + B.T @ PA, Q + A.T @ PA
-            gv, gx = r + B.T @ p, q + A.T @ p
-        m = T.shape[1]
-        ev = (np.linalg.eigvalsh(0.5 * (Hvv + Hvv.T)) if m > 1 else Hvv.reshape(-1).copy() if m
-              else np.zeros(0))
-        pivots.append(ev)
-        n_neg += int((ev < -tol).sum())
-        n_zero += int((np.abs(ev) <= tol).sum())
-        dim += T.shape[1]
-        if T.shape[1]:
-            rhs = np.hstack([Hvx, gv[:, None]])
-            # a regular pivot is solved directly; lstsq only for a singular one (the verdict then says so)
-            if m == 1 and abs(ev[0]) > tol:
-                sol = rhs / ev[0]
-            elif np.abs(ev).min() > tol:
-                sol = np.linalg.solve(Hvv, rhs)
-            else:
-                sol = np.linalg.lstsq(Hvv, rhs, rcond=None)[0]
-            Kv, kv = -sol[:, :nx], -sol[:, nx]
+        if D_reach.shape[0]:
+            _, U2r, _, Tr, _ = _split_range(D_reach @ lqa.B, RANK_RTOL)
+            D_reach = _orthonormal_rows(U2r.T @ D_reach @ lqa.A, RANK_RTOL)
+            dim += Tr.shape[1]
         else:
-            Kv, kv = np.zeros((0, nx)), np.zeros(0)
-        P = Hxx + Hvx.T @ Kv
+            dim += nu
+        st = _stage(lqa, D, P, p)
+        e, V = st.eigen()
+        pivots.append(e)
+        zero = np.abs(e) <= tol
+        n_neg += int((e < -tol).sum())
+        n_nonzero += int((~zero).sum())
+        n_null += int(zero.sum())
+        # zero pivot directions b couple to the state only linearly, b^T M x: M x = 0 is then a constraint
+        # on the earlier stages (Gould's inertia theorem below), propagated like the terminal constraint
+        M = V[:, zero].T @ st.Hvx
+        D_next = _add_rows(st.D_next, M, np.sqrt(tol * scale))
+        inv = np.where(zero, 0.0, 1.0 / np.where(zero, 1.0, e))
+        sol = (V * inv) @ (V.T @ np.hstack([st.Hvx, st.gv[:, None]])) if e.size else np.zeros((0, nx + 1))
+        Kv, kv = -sol[:, :nx], -sol[:, nx]
+        P = st.Hxx + st.Hvx.T @ Kv
         P = 0.5 * (P + P.T)
-        p = gx + Hvx.T @ kv
-        K, kff = K0 + T @ Kv, T @ kv
+        p = st.gx + st.Hvx.T @ kv
+        K, kff = st.K0 + st.T @ Kv, st.T @ kv
         gains.append((K, kff))
         D = D_next
-    return RiccatiResult(scheme=s, N=N, pivot_eigenvalues=tuple(reversed(pivots)), n_negative=n_neg,
-                         n_zero=n_zero, dim=dim, reach_constraints=D, K=K, k=kff, tolerance=tol,
-                         gains=tuple(reversed(gains)))
+    # Gould's theorem, stage by stage: In(reduced Hessian) = In(pivots) + (r, r, z - r), with z the zero
+    # pivots and r the rank their coupling rows impose on the earlier variables; Σr is what the added
+    # rows removed from the parametrisation
+    r = min(max(dim - n_nonzero - n_null, 0), n_null)
+    return RiccatiResult(scheme=s, N=N, pivot_eigenvalues=tuple(reversed(pivots)), n_negative=n_neg + r,
+                         n_zero=n_null - r, dim=dim, reach_constraints=D_reach, K=K, k=kff, tolerance=tol,
+                         gains=tuple(reversed(gains)), n_coupled=r)

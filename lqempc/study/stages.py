@@ -62,8 +62,9 @@ def _comparison_dict(c) -> dict:
     if isinstance(c, Exception):
         return {"not_computed": str(c)}
     return {"order": {k: c.order[k] for k in ("x", "u", "lam")}, "errors": c.scaled_errors, "radii": c.radii,
-            "failures": len(c.failures), "excluded": c.excluded, "outcome": c.outcome,
-            "outcomes": {k: c.outcomes[k] for k in ("x", "u", "lam")}, "active_set_changed": c.active_set_changed,
+            "failures": len(c.failures), "excluded": c.excluded, "outcome": c.outcome, "described": c.describe(),
+            "outcomes": {k: c.outcomes[k] for k in ("x", "u", "lam", "kkt")},
+            "active_set_changed": c.active_set_changed,
             "mod_unobservable": bool(c.unobservable_basis is not None and c.unobservable_basis.shape[1]),
             "max_error": c.max_error if np.isfinite(c.max_error) else None, "N": c.N}
 

@@ -67,15 +67,31 @@ def _steps(ctx: StudyContext) -> int:
 
 
 def relative_deviations(hs, lo: np.ndarray, hi: np.ndarray) -> dict:
-    """``N → max |S⁻¹(x̂_T − x̄)|₂`` over the feasible states, ``S = diag(hi − lo)`` (failed loops: ``inf``)."""
+    """``N → max |S⁻¹ e|₂`` over the feasible states, ``S = diag(hi − lo)``, ``e`` the loop's eventual deviation
+    from ``x̄``: at its fixed point, or the envelope of its last states where it did not settle
+    (:func:`lqempc.sweep.tail_envelope`); failed loops: ``inf``."""
     idx = hs.feasible_states()
     span = np.where(hi > lo, hi - lo, 1.0)
     out = {}
     for N in sorted(hs.N_values):
         vals = [hs.sample(N, i) for i in idx]
-        out[int(N)] = float(max((np.linalg.norm((np.asarray(r["x_final"]) - hs.x_bar) / span) if r["success"]
+        out[int(N)] = float(max((np.linalg.norm(_eventual(r, hs.x_bar) / span) if r["success"]
                                  else np.inf for r in vals), default=np.inf))
     return out
+
+
+def unsettled(hs, N: int) -> int:
+    """Feasible closed loops of horizon ``N`` that ran all their steps without settling at a fixed point (their
+    deviation is the envelope of their last states: :func:`lqempc.sweep.tail_envelope`)."""
+    return int(sum(1 for i in hs.feasible_states() if hs.sample(N, i)["success"]
+                   and not hs.sample(N, i)["stopped_early"]))
+
+
+def _eventual(r: dict, x_bar: np.ndarray) -> np.ndarray:
+    """A sample's eventual deviation per state (a store written before the envelope: its last state)."""
+    if "x_tail" in r:
+        return np.asarray(r["x_tail"], float)
+    return np.abs(np.asarray(r["x_final"], float) - x_bar)
 
 
 def minimal_horizon_of(dev: dict, threshold: float):
@@ -180,7 +196,8 @@ def stage_closed_loops_ii(ctx: StudyContext) -> None:
     dev = relative_deviations(hs, *_box(ctx))
     fit = fit_quality(fit_exponential(list(dev), list(dev.values())), dev)
     ctx.rep.setdefault("table1", {})["ii"] = {
-        "deviations": [{"N": N, "rho": dev[N]} for N in sorted(dev)], "fit": fit, "threshold": st.rho_ii,
+        "deviations": [{"N": N, "rho": dev[N], "unsettled": unsettled(hs, N)} for N in sorted(dev)], "fit": fit,
+        "threshold": st.rho_ii,
         "N_min": minimal_horizon_of(dev, st.rho_ii), "states": len(X0),
         "feasible_states": int(hs.feasible_states().size),
         "steps": _steps(ctx)}
