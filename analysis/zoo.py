@@ -24,14 +24,16 @@ docstring (`lqempc.models`).  Built by `python analysis/zoo.py{quick}` ({mode});
 - **dissipative (margin)**: `local_strict_dissipativity` and its margin, in units-free coordinates
   relative to the largest curvature (at most 1); on the critical subspace of the active rows.
 - **steady state optimal**: `optimal_steady_state_operation`: "no" with the period and gain of a
-  periodic orbit (P = 2..5) cheaper than ℓ(x̄, ū); then the minimal N are not computed, since x̄ is
+  periodic orbit (P = 2..12, stopped at the first one found) cheaper than ℓ(x̄, ū); then the minimal N are not computed, since x̄ is
   not the optimal operating point.  "not proven" where no orbit wins but no certificate is global.
 - **LQ-OCP convex**: strictly convex on its equality set at N = {N}, per scheme (exact test).
 - **LQ vs NL**: the outcome of `compare_lq_nl` per scheme: exact, second order, not second order or
-  not computed (Assumption 3(iii)).
+  not computed (Assumption 3(iii)), with "(solution not unique)" where the LQ-OCP has other optimal points
+  and the differences are not approximation errors.
 - **minimal N**: from closed loops of {n} initial states: (i) the largest minimal horizon of the
   states that reach x̄ within the largest N tried; (ii) the smallest N from which the eventual
-  deviation stays below {rii:g} of the state box; (iii) the same below {riii:g}.  "—": none up to N = {Nmax}.
+  deviation stays below {rii:g} of the state box; (iii) the same below {riii:g}.  A cell without a number says
+  what was tried: "none for N ≤ {Nmax}", and from how many of the states the OCP was infeasible.
   Closed loops run long enough for the slowest mode of the LQ closed loop ({cl}).
 """
 

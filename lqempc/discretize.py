@@ -19,7 +19,7 @@ import numpy as np
 from .exceptions import ModelError
 from .wording import plural
 
-__all__ = ["METHODS", "COSTS", "discretize"]
+__all__ = ["METHODS", "COSTS", "discretize", "right_hand_side"]
 
 METHODS = ("euler", "rk4", "collocation")
 COSTS = ("integrate", "sample")
@@ -85,6 +85,14 @@ def _collocation(rhs, x, u, dt, degree: int, newton: int):
     for _ in range(newton):
         Xs = newton_step(Xs, x, u)
     return Xs[(degree - 1) * n:]  # τ_d = 1: the end point
+
+
+def right_hand_side(ode: Callable, stage_cost: Callable, nx: int, nu: int) -> ca.Function:
+    """``(x, u) -> (ẋ, ℓ_c)`` in SX: the continuous-time model that :class:`lqempc.evaluation.ComposedStages`
+    differentiates (kept with the model, so that it survives pickling)."""
+    x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+    return ca.Function("fc", [x, u], [_column(ode(x, u), nx, "ode"), _column(stage_cost(x, u), 1, "stage_cost")],
+                       ["x", "u"], ["xdot", "l"])
 
 
 def discretize(ode: Callable, stage_cost: Callable, nx: int, nu: int, h: float, *, method: str = "rk4",

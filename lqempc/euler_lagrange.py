@@ -17,11 +17,30 @@ from .problem import EconomicOCP, Scheme, as_scheme
 __all__ = ["euler_lagrange_residuals", "max_residual"]
 
 
-def _derivative_function(prob: EconomicOCP) -> ca.Function:
-    """``(x, u) ↦ f, f_x, f_u, ℓ_x, ℓ_u, g, g_x, g_u``, built once per model (:mod:`lqempc.cache`)."""
+def _derivative_function(prob: EconomicOCP):
+    """``(x, u) ↦ f, f_x, f_u, ℓ_x, ℓ_u, g, g_x, g_u``, built once per model (:mod:`lqempc.cache`); for a
+    composed model, ``f`` and ``ℓ``'s derivatives from its stage evaluator (:mod:`lqempc.evaluation`)."""
     from .cache import cached
 
+    if prob.evaluation == "compose":
+        return cached(prob, "NCOFunction", lambda: _composed_derivatives(prob), "NCOFunction")
     return cached(prob, "NCOFunction", lambda: _build_derivative_function(prob), "NCOFunction")
+
+
+def _composed_derivatives(prob: EconomicOCP):
+    from .evaluation import stages_of
+
+    st, nx = stages_of(prob), prob.nx
+    x, u = ca.SX.sym("x", prob.nx), ca.SX.sym("u", prob.nu)
+    g = prob.g(x, u)
+    rows = ca.Function("nco_rows", [x, u], [g, ca.jacobian(g, x), ca.jacobian(g, u)])
+
+    def fun(xv, uv):
+        d = st.first(np.asarray(xv, float).reshape(1, -1), np.asarray(uv, float).reshape(1, -1))
+        gv, gx, gu = rows(xv, uv)
+        return (d.F[0], d.J[0][:, :nx], d.J[0][:, nx:], d.G[0][:nx], d.G[0][nx:], gv, gx, gu)
+
+    return fun
 
 
 def _build_derivative_function(prob: EconomicOCP) -> ca.Function:

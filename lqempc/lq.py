@@ -221,20 +221,23 @@ def linearize(prob: EconomicOCP, steady_state: SteadyState) -> LQApproximation:
 
 def _linearize(prob: EconomicOCP, steady_state: SteadyState) -> LQApproximation:
     nx, nu = prob.nx, prob.nu
-    z = ca.SX.sym("z", nx + nu)
-    lam = ca.SX.sym("lam", nx)
-    mu = ca.SX.sym("mu", prob.ng)
-    x, u = z[:nx], z[nx:]
-    ell = prob.ell(x, u)
-    fx = prob.f(x, u)
-    g = prob.g(x, u)
-    Lbar = ell + ca.dot(lam, fx - x) + ca.dot(mu, g)
-    fun = ca.Function(
-        "lq", [z, lam, mu],
-        [ca.jacobian(fx, z), ca.jacobian(g, z), ca.hessian(Lbar, z)[0], ca.gradient(ell, z), g],
-    )
     zb = np.concatenate([steady_state.x, steady_state.u])
-    J, G, H, grad, gb = (np.array(v, dtype=float) for v in fun(zb, steady_state.lam, steady_state.mu))
+    if prob.evaluation == "compose":
+        J, G, H, grad, gb = _composed_data(prob, steady_state)
+    else:
+        z = ca.SX.sym("z", nx + nu)
+        lam = ca.SX.sym("lam", nx)
+        mu = ca.SX.sym("mu", prob.ng)
+        x, u = z[:nx], z[nx:]
+        ell = prob.ell(x, u)
+        fx = prob.f(x, u)
+        g = prob.g(x, u)
+        Lbar = ell + ca.dot(lam, fx - x) + ca.dot(mu, g)
+        fun = ca.Function(
+            "lq", [z, lam, mu],
+            [ca.jacobian(fx, z), ca.jacobian(g, z), ca.hessian(Lbar, z)[0], ca.gradient(ell, z), g],
+        )
+        J, G, H, grad, gb = (np.array(v, dtype=float) for v in fun(zb, steady_state.lam, steady_state.mu))
     H = 0.5 * (H + H.T)
     grad = grad.reshape(-1)
     lqa = LQApproximation(
@@ -245,6 +248,21 @@ def _linearize(prob: EconomicOCP, steady_state: SteadyState) -> LQApproximation:
         h_rows=prob.nh,
     )
     return replace(lqa, scaling=scaling_of(prob, lqa))
+
+
+def _composed_data(prob: EconomicOCP, ss: SteadyState) -> tuple:
+    """``[A B]``, ``[C D]``, ``W``, ``(q, r)`` and ``ḡ`` of a composed model: ``f`` and ``ℓ`` from its stage
+    evaluator (:mod:`lqempc.evaluation`), the rows ``g`` (bounds and ``h``, small) in SX."""
+    from .evaluation import stages_of
+
+    nx, nu = prob.nx, prob.nu
+    mu_h = ss.mu[prob.ng - prob.nh:]
+    d = stages_of(prob).second(ss.x[None, :], ss.u[None, :], ss.lam[None, :], mu_h[None, :])
+    z = ca.SX.sym("z", nx + nu)
+    g = prob.g(z[:nx], z[nx:])
+    G, gb = (np.array(v, float) for v in ca.Function("lq_rows", [z], [ca.jacobian(g, z), g])(
+        np.concatenate([ss.x, ss.u])))
+    return d.J[0], G, d.H[0], d.G[0], gb
 
 
 def _scaled(lqa: LQApproximation) -> LQApproximation:

@@ -104,7 +104,7 @@ class ModelConstructors:
     @classmethod
     def from_ode(cls, ode: Callable, stage_cost: Callable, nx: int, nu: int, h: float, *,
                  method: str = "rk4", steps: int = 1, degree: int = 3, newton: int = 4,
-                 cost: str = "integrate", **kwargs) -> "EconomicOCP":
+                 cost: str = "integrate", evaluation: str = "auto", **kwargs) -> "EconomicOCP":
         """A model from a continuous-time ODE ``ẋ = ode(x, u)`` sampled with period ``h``.
 
         Parameters
@@ -124,6 +124,14 @@ class ModelConstructors:
         cost : {"integrate", "sample"}
             ``"integrate"`` (default): the stage cost is ``∫_0^h ℓ_c dt`` by the
             same scheme; ``"sample"``: ``h·ℓ_c(x_k, u_k)``.
+        evaluation : {"auto", "expand", "compose"}
+            How derivatives are evaluated (:mod:`lqempc.evaluation`):
+            ``"expand"`` writes the sampled map out in SX and differentiates
+            it symbolically; ``"compose"`` (explicit schemes) composes the
+            substeps from the compiled right-hand side; ``"auto"`` (default)
+            composes where the map written out has more than
+            :data:`lqempc.evaluation.COMPOSE_NODES` nodes.  The values of
+            ``f`` and ``ℓ`` are the same either way.
         **kwargs
             Any other :class:`EconomicOCP` argument (bounds, names, …).
 
@@ -150,13 +158,18 @@ class ModelConstructors:
         >>> prob.continuous["method"], prob.continuous["h"]
         ('rk4', 0.1)
         """
-        from .discretize import discretize
+        from .discretize import discretize, right_hand_side
+        from .evaluation import EVALUATIONS, choose_evaluation
+        from .exceptions import ModelError
 
+        if evaluation not in EVALUATIONS:
+            raise ModelError(f"evaluation must be one of {EVALUATIONS}, got {evaluation!r}")
         F, L = discretize(ode, stage_cost, nx, nu, h, method=method, steps=steps, degree=degree,
                           newton=newton, cost=cost)
         info = {"ode": ode, "stage_cost": stage_cost, "h": float(h), "method": method, "steps": steps,
-                "degree": degree, "newton": newton, "cost": cost}
-        return cls(F, L, nx, nu, continuous=info, **kwargs)
+                "degree": degree, "newton": newton, "cost": cost, "fc": right_hand_side(ode, stage_cost, nx, nu)}
+        ev = choose_evaluation(evaluation, F.n_nodes(), method)
+        return cls(F, L, nx, nu, continuous=info, evaluation=ev, **kwargs)
 
     @classmethod
     def from_do_mpc(cls, model, **kwargs) -> "EconomicOCP":
@@ -182,7 +195,7 @@ class ModelConstructors:
             x_bounds=self.x_bounds, u_bounds=self.u_bounds,
             constraints=self.constraints, name=self.name, x_names=self.x_names,
             u_names=self.u_names, sample_box=self.sample_box, continuous=self.continuous,
-            jacobian_rtol=self.jacobian_rtol,
+            jacobian_rtol=self.jacobian_rtol, evaluation=self.evaluation,
         )
         kw.update(changes)
         return type(self)(**kw)

@@ -212,7 +212,7 @@ class FusedIteration:
         evaluated through the call node for every output of the fused function."""
         p = nw.prob
         return (nw.scheme is not Scheme.TERMINAL_EQUALITY and p.nu <= 3 and p.nx + 1 + p.nu <= FUSED_MAX
-                and not p.embedded)
+                and not p.embedded and nw.stages.function is not None)
 
     def __init__(self, nw):
         prob, N = nw.prob, nw.N

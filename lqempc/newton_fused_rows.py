@@ -122,7 +122,7 @@ class FusedRows:
     def applies(nw, W: np.ndarray) -> bool:
         p = nw.prob
         return (nw.scheme is not Scheme.TERMINAL_EQUALITY and not p.embedded and p.nx + 1 + p.nu <= FUSED_MAX
-                and _rows_of(nw, W) is not None)
+                and nw.stages.function is not None and _rows_of(nw, W) is not None)
 
     def __init__(self, nw, W: np.ndarray):
         prob, N = nw.prob, nw.N

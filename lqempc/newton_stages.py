@@ -46,6 +46,17 @@ class StageModel:
         nx, nu, nh = prob.nx, prob.nu, prob.nh
         x, u, lam, muh = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("lam", nx), ca.SX.sym("mu", nh)
         z = ca.vertcat(x, u)
+        self.h = ca.Function("newton_h", [x, u], [prob.h(x, u), ca.densify(ca.jacobian(prob.h(x, u), z))])
+        has_u = np.zeros(nh, bool)
+        has_u[list(ca.jacobian(prob.h(x, u), u).sparsity().row())] = True  # structural: rows of h that see u
+        self.rows = RowSet(nx, nu, nh, has_u)
+        self.bounds = (prob.x_lb, prob.x_ub, prob.u_lb, prob.u_ub)
+        self._composed = None
+        if prob.evaluation == "compose":  # derivatives from the substeps (lqempc.evaluation), nothing written out
+            from .evaluation import stages_of
+
+            self._composed, self.function, self._memo = stages_of(prob), None, None
+            return
         fx, ell, hx = prob.f(x, u), prob.ell(x, u), prob.h(x, u)
         H = ca.hessian(ell + ca.dot(lam, fx) + ca.dot(muh, hx), z)[0]
         outs = [fx, ca.densify(ca.jacobian(fx, z)), ca.densify(ca.gradient(ell, z)), ca.densify(H), ell, hx]
@@ -60,23 +71,23 @@ class StageModel:
         # a model that calls out (an integrator, an interpolant) evaluates each stage apart, remembering the
         # points it met: a closed loop's shifted start meets N - 1 of them again
         self._memo = StageMemo(one, nx, nu, nh, 4 * N) if prob.embedded else None
-        self.h = ca.Function("newton_h", [x, u], [hx, ca.densify(ca.jacobian(hx, z))])
-        has_u = np.zeros(nh, bool)
-        has_u[list(ca.jacobian(hx, u).sparsity().row())] = True  # structural: rows of h that see the input
-        self.rows = RowSet(nx, nu, nh, has_u)
-        self.bounds = (prob.x_lb, prob.x_ub, prob.u_lb, prob.u_ub)
 
     def evaluate(self, X: np.ndarray, U: np.ndarray, lam: np.ndarray, mu: np.ndarray,
                  uN: np.ndarray) -> Stages:
         """Every stage's data at ``(X, U, λ, μ)``, ``u_N`` for ``h`` at the end (raises where the model does)."""
         N, nh = self.N, self.prob.nh
         args = (X[:N], U, lam[1:], mu[:N, self.rows.ng - nh:])
-        out = self._memo(*args) if self._memo is not None else self._buffered(*args)
         st = Stages()
-        st.F, J, st.G, st.H, ell, st.h = out[:6]
-        st.J = J.transpose(0, 2, 1)
+        if self._composed is not None:
+            d = self._composed.second(*args)
+            st.F, st.J, st.G, st.H, ell, st.h = d.F, d.J, d.G, d.H, d.ell, d.h
+            st.hz = d.hz if nh else None
+        else:
+            out = self._memo(*args) if self._memo is not None else self._buffered(*args)
+            st.F, J, st.G, st.H, ell, st.h = out[:6]
+            st.J = J.transpose(0, 2, 1)
+            st.hz = out[6].transpose(0, 2, 1) if nh else None
         st.cost = float(ell.sum())
-        st.hz = out[6].transpose(0, 2, 1) if nh else None
         if nh:
             hN, hzN = self.h(X[N], uN)
             st.hN, st.hzN = np.asarray(hN, float).ravel(), np.asarray(hzN, float)

@@ -163,6 +163,12 @@ class EconomicOCP(ModelConstructors, ModelRows, ModelBoxes):
     continuous : dict, optional
         Set by :meth:`from_ode`: the ODE, running cost, ``h`` and the method,
         so that a model can be rebuilt with one part changed.
+    evaluation : {"expand", "compose"}
+        How the stage functions' derivatives are evaluated
+        (:mod:`lqempc.evaluation`): written out in SX (default), or, for a
+        model of :meth:`from_ode` with an explicit scheme, composed of its
+        substeps from the compiled right-hand side (large models; ``from_ode``
+        chooses by the map's size).
     jacobian_rtol : float, optional
         Relative accuracy of the model's derivatives, which sets the
         tolerance of rank decisions (controllability, LICQ).  Default: round-off
@@ -223,9 +229,11 @@ class EconomicOCP(ModelConstructors, ModelRows, ModelBoxes):
     sample_box: Optional[tuple] = None
     continuous: Optional[dict] = None
     jacobian_rtol: Optional[float] = None
+    evaluation: str = "expand"
 
     def __post_init__(self) -> None:
         _check_arguments(self)
+        _check_evaluation(self)
         xlb, xub = _bounds(self.x_bounds, self.nx, "x_bounds")
         ulb, uub = _bounds(self.u_bounds, self.nu, "u_bounds")
         for attr, value in (("_box", _sample_box(self.sample_box, self.nx, self.nu)), ("_xlb", xlb), ("_xub", xub),
@@ -277,9 +285,11 @@ class EconomicOCP(ModelConstructors, ModelRows, ModelBoxes):
         to a worker process is rebuilt from ``f``, ``ℓ`` and ``h`` as CasADi
         functions, which evaluate on symbols exactly like the originals.
         """
+        cont = None if self.continuous is None else {k: v for k, v in self.continuous.items()
+                                                      if k not in ("ode", "stage_cost")}
         return (_rebuild, (self._f, self._l, self._h if self.nh else None, self.nx, self.nu,
                            (self._xlb, self._xub), (self._ulb, self._uub), self.name,
-                           self.x_names, self.u_names, self.sample_box, self.jacobian_rtol))
+                           self.x_names, self.u_names, self.sample_box, self.jacobian_rtol, cont, self.evaluation))
 
     def __repr__(self) -> str:
         return f"EconomicOCP(name={self.name!r}, nx={self.nx}, nu={self.nu}, nh={self.nh})"
@@ -321,9 +331,23 @@ def _evaluate(part: str, fun: Callable, x, u, n: Optional[int]):
 
 
 def _rebuild(f, ell, h, nx, nu, xb, ub, name, x_names=None, u_names=None, sample_box=None,
-             jacobian_rtol=None) -> EconomicOCP:
+             jacobian_rtol=None, continuous=None, evaluation="expand") -> EconomicOCP:
     return EconomicOCP(f, ell, nx, nu, x_bounds=xb, u_bounds=ub, constraints=h, name=name,
-                       x_names=x_names, u_names=u_names, sample_box=sample_box, jacobian_rtol=jacobian_rtol)
+                       x_names=x_names, u_names=u_names, sample_box=sample_box, jacobian_rtol=jacobian_rtol,
+                       continuous=continuous, evaluation=evaluation)
+
+
+def _check_evaluation(m: "EconomicOCP") -> None:
+    """``evaluation`` is one of the two, and ``"compose"`` has the substeps to compose."""
+    from .evaluation import COMPOSE_METHODS
+
+    if m.evaluation not in ("expand", "compose"):
+        raise ModelError(f"evaluation must be 'expand' or 'compose', got {m.evaluation!r}")
+    if m.evaluation == "compose":
+        c = m.continuous or {}
+        if "fc" not in c or c.get("method") not in COMPOSE_METHODS:
+            raise ModelError("evaluation='compose' needs a model of EconomicOCP.from_ode with an explicit scheme "
+                             f"({', '.join(COMPOSE_METHODS)}); this one is not")
 
 
 def _sample_box(box, nx: int, nu: int) -> tuple[np.ndarray, np.ndarray]:

@@ -90,6 +90,8 @@ def solve_steady_state(
     raise_on_failure: bool = False,
     sample_box=None,
     polish_kkt: bool = True,
+    budget: Optional[float] = 10.0,
+    progress=None,
 ) -> SteadyState:
     r"""Solve the steady-state problem (SOP) with multi-start Ipopt.
 
@@ -118,6 +120,14 @@ def solve_steady_state(
     polish_kkt : bool
         Polish the best start by Newton's method on the KKT equations of its
         active set (:func:`polish`), to round-off.
+    budget : float or None
+        Starts after the first run only while the time spent is below
+        ``budget`` times the first start's (and at least 2 s): many starts
+        where they are cheap, few where one solve is expensive (an 82-state
+        column: a start that fails costs ten successful ones).  ``None``:
+        every start.  The message says where the budget stopped the starts.
+    progress : callable, optional
+        Called after each start as ``progress(i, n, status, cost)``.
 
     Returns
     -------
@@ -147,7 +157,7 @@ def solve_steady_state(
     """
     guesses = ([np.asarray(g, dtype=float).reshape(-1) for g in initial_guesses] if initial_guesses is not None
                else _initial_guesses(prob, n_starts, sample_box))
-    starts = _run_starts(prob, guesses, tol)
+    starts = _run_starts(prob, guesses, tol, budget, progress)
     good = [s for s in starts if s["success"]]
     if not good:
         msg = "no start converged: " + "; ".join(sorted({s["status"] for s in starts}))
@@ -159,6 +169,9 @@ def solve_steady_state(
         best = min(good, key=lambda s: s["cost"])
         success, status = True, Status.SOLVED
         msg = f"Ipopt: {best['status']}; " + _agreement(starts, good, best, agree_tol)
+        if len(starts) < len(guesses):
+            msg += (f"; {len(guesses) - len(starts)} of {len(guesses)} starts not run (they would exceed "
+                    f"{budget:g}× the first start's time)")
     nx, zb = prob.nx, best["z"]
     mu = np.concatenate([bound_multipliers(best["lam_x"][:nx], best["lam_x"][nx:]),
                          np.maximum(best["lam_g"][nx:], 0.0)])
@@ -169,26 +182,57 @@ def solve_steady_state(
     return polish(prob, ss) if success and polish_kkt else ss
 
 
-def _run_starts(prob: EconomicOCP, guesses: list, tol: float) -> list:
-    """One Ipopt solve of the SOP per start: its status, cost, point and multipliers."""
-    nx, nu = prob.nx, prob.nu
-    z = ca.SX.sym("z", nx + nu)
-    x, u = z[:nx], z[nx:]
-    nlp = {"x": z, "f": prob.ell(x, u), "g": ca.vertcat(prob.f(x, u) - x, prob.h(x, u))}
-    opts = {"ipopt": {"print_level": 0, "tol": tol, "sb": "yes", "max_iter": 3000, "bound_relax_factor": 0.0},
-            "print_time": False, "error_on_fail": False}
-    solver = ca.nlpsol("sop", "ipopt", nlp, opts)
+def _run_starts(prob: EconomicOCP, guesses: list, tol: float, budget: Optional[float] = None,
+                progress=None) -> list:
+    """One Ipopt solve of the SOP per start (within ``budget`` times the first's time): its status, cost,
+    point and multipliers."""
+    import time
+    nx = prob.nx
+    ipopt = {"print_level": 0, "tol": tol, "sb": "yes", "max_iter": 3000, "bound_relax_factor": 0.0}
+    make = lambda opts: _sop_solver(prob, opts)
+    solver = make(ipopt)
     bounds = dict(lbx=np.concatenate([prob.x_lb, prob.u_lb]), ubx=np.concatenate([prob.x_ub, prob.u_ub]),
                   lbg=np.concatenate([np.zeros(nx), np.full(prob.nh, -np.inf)]), ubg=np.zeros(nx + prob.nh))
-    starts = []
-    for z0 in guesses:
+    starts, t0, first = [], time.perf_counter(), None
+    for i, z0 in enumerate(guesses):
+        spent = time.perf_counter() - t0
+        if budget is not None and first is not None and spent > max(2.0, budget * first):
+            break
         with quiet():  # NaN warnings where a start or a line search leaves the model's domain
             res = solver(x0=z0, **bounds)
         st = solver.stats()
+        if first is None:
+            first = time.perf_counter() - t0
+            if budget is not None and first > 0.2:  # the other starts may not take more than a few firsts
+                solver = make({**ipopt, "max_cpu_time": max(1.0, 3.0 * first)})
         starts.append({"guess": z0.tolist(), "success": bool(st["success"]), "status": st["return_status"],
                        "cost": float(res["f"]), "z": np.asarray(res["x"]).reshape(-1),
                        "lam_g": np.asarray(res["lam_g"]).reshape(-1), "lam_x": np.asarray(res["lam_x"]).reshape(-1)})
+        if progress is not None:
+            progress(i + 1, len(guesses), st["return_status"], float(res["f"]))
     return starts
+
+
+def _sop_solver(prob: EconomicOCP, ipopt: dict):
+    """Ipopt of the SOP: in SX, or, for a composed model, on its stage evaluator (:func:`sop_stage_nlp`)."""
+    nx, nu = prob.nx, prob.nu
+    if prob.evaluation == "compose":  # derivatives from the composed stages, nothing written out
+        return sop_stage_nlp(prob).solver("sop", ipopt)
+    z = ca.SX.sym("z", nx + nu)
+    x, u = z[:nx], z[nx:]
+    nlp = {"x": z, "f": prob.ell(x, u), "g": ca.vertcat(prob.f(x, u) - x, prob.h(x, u))}
+    return ca.nlpsol("sop", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, "error_on_fail": False})
+
+
+def sop_stage_nlp(prob: EconomicOCP):
+    """The SOP as a :class:`lqempc.stage_nlp.StageNLP`: one point ``z = (x, u)``, rows ``f(z) - x`` and
+    ``h(z)``."""
+    from .stage_nlp import Block, StageNLP
+
+    nx, nu = prob.nx, prob.nu
+    xi, ui = np.arange(nx), np.arange(nx, nx + nu)
+    blocks = [Block("dynamics", points=(0,), nxt=(xi,))] + ([Block("path", points=(0,))] if prob.nh else [])
+    return StageNLP(prob, nx + nu, 0, [(xi, ui)], blocks, [1.0])
 
 
 def _agreement(starts: list, good: list, best: dict, agree_tol: float) -> str:
@@ -231,13 +275,7 @@ abla\ell + (f_z - [I\; 0])^	op \lambda + G_A^	op \mu_A = 0, \quad
 
     nx, nu = prob.nx, prob.nu
     act = _linearize(prob, ss).active_rows()
-    z, lam_s, mu_s = ca.SX.sym("z", nx + nu), ca.SX.sym("lam", nx), ca.SX.sym("mu", act.size)
-    x, u = z[:nx], z[nx:]
-    gA = prob.g(x, u)[act.tolist()] if act.size else ca.SX(0, 1)
-    Lag = prob.ell(x, u) + ca.dot(lam_s, prob.f(x, u) - x) + ca.dot(mu_s, gA)
-    w = ca.vertcat(z, lam_s, mu_s)
-    F = ca.vertcat(ca.gradient(Lag, z), prob.f(x, u) - x, gA)
-    fun = ca.Function("sop_kkt", [w], [F, ca.jacobian(F, w), prob.g(x, u), prob.ell(x, u)])
+    fun = _kkt_function(prob, act)
     w0 = np.concatenate([ss.x, ss.u, ss.lam, ss.mu[act]])
     wk = w0.copy()
     try:
@@ -263,6 +301,42 @@ abla\ell + (f_z - [I\; 0])^	op \lambda + G_A^	op \mu_A = 0, \quad
     mu[act] = np.maximum(mk, 0.0)
     return replace(ss, x=zk[:nx].copy(), u=zk[nx:].copy(), lam=wk[nx + nu:2 * nx + nu].copy(), mu=mu,
                    cost=float(ell.ravel()[0]), message=ss.message + "; polished by Newton on the KKT equations of its active set")
+
+
+def _kkt_function(prob: EconomicOCP, act: np.ndarray):
+    """``w = (z, λ, μ_A) ↦ (F, ∂F/∂w, g, ℓ)`` of the SOP's KKT equations on the active rows ``act``: in SX, or,
+    for a composed model, assembled from its stage evaluator (:mod:`lqempc.evaluation`)."""
+    nx, nu, na = prob.nx, prob.nu, act.size
+    if prob.evaluation != "compose":
+        z, lam_s, mu_s = ca.SX.sym("z", nx + nu), ca.SX.sym("lam", nx), ca.SX.sym("mu", na)
+        x, u = z[:nx], z[nx:]
+        gA = prob.g(x, u)[act.tolist()] if na else ca.SX(0, 1)
+        Lag = prob.ell(x, u) + ca.dot(lam_s, prob.f(x, u) - x) + ca.dot(mu_s, gA)
+        w = ca.vertcat(z, lam_s, mu_s)
+        F = ca.vertcat(ca.gradient(Lag, z), prob.f(x, u) - x, gA)
+        return ca.Function("sop_kkt", [w], [F, ca.jacobian(F, w), prob.g(x, u), prob.ell(x, u)])
+    from .evaluation import stages_of
+
+    st = stages_of(prob)
+    z = ca.SX.sym("z", nx + nu)
+    g = prob.g(z[:nx], z[nx:])
+    rows = ca.Function("sop_rows", [z], [g, ca.jacobian(g, z)])
+    nz, ng, nh = nx + nu, prob.ng, prob.nh
+    E = np.hstack([np.eye(nx), np.zeros((nx, nu))])
+
+    def fun(wk):
+        zk, lam, mA = wk[:nz], wk[nz:nz + nx], wk[nz + nx:]
+        mu = np.zeros(ng)
+        mu[act] = mA
+        d = st.second(zk[None, :nx], zk[None, nx:], lam[None, :], mu[None, ng - nh:])
+        gv, Gz = (np.array(v, float) for v in rows(zk))
+        GA = Gz[act]
+        Jf = d.J[0] - E
+        F = np.concatenate([d.G[0] + Jf.T @ lam + GA.T @ mA, d.F[0] - zk[:nx], gv.ravel()[act]])
+        K = np.block([[d.H[0], Jf.T, GA.T], [Jf, np.zeros((nx, nx + na))], [GA, np.zeros((na, nx + na))]])
+        return F, K, gv, np.array([d.ell[0]])
+
+    return fun
 
 
 def default_steady_state(prob: EconomicOCP) -> SteadyState:

@@ -17,7 +17,8 @@ def stage_steady_state(ctx: StudyContext) -> None:
     from ..lq import linearize
     from ..steady_state import solve_steady_state
 
-    ss = solve_steady_state(ctx.prob)
+    ss = solve_steady_state(ctx.prob, progress=lambda i, n, status, cost: ctx.log(
+        f"steady state: start {i} of {n}: {status}, cost {cost:.6g}"))
     ctx.rep["steady_state"] = ss.to_dict()
     if not ss.success:
         raise SolverError(f"the steady-state problem has no solution ({ss.status}): {ss.message}", ss.status)
