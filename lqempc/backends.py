@@ -205,6 +205,10 @@ class IpoptBackend:
             if second:
                 opts["mu_strategy"] = self.other_mu_strategy
             name = f"ocp_{nlp.scheme.value}_{nlp.N}" + ("_second" if second else "")
+            if nlp.prob.evaluation == "compose":  # the composed stages' derivatives (lqempc.stage_nlp)
+                self._scales = self._scales or nlp.scales()
+                self._solvers[second] = nlp.stage_nlp(self._scales).solver(name, opts)
+                return self._solvers[second]
             if self._scales is None:
                 problem, *self._scales = nlp.scaled_nlp()
             else:

@@ -34,8 +34,12 @@ def build_chain(nlp: OCPNLP, opts: OCPOptions, steady_state, terminal=None) -> t
     """The backends to try, in order (:class:`lqempc.OCPSolver` Notes), and notes on those left out."""
     notes: list[str] = []
     ipopt = IpoptBackend(nlp, opts.ipopt)
-    fatrop = [FatropBackend(nlp, opts.fatrop)] if ca.has_nlpsol("fatrop") else []
+    fatrop = [FatropBackend(nlp, opts.fatrop)] if ca.has_nlpsol("fatrop") and nlp.prob.evaluation != "compose" \
+        else []
     if opts.method == "fatrop":
+        if not fatrop:
+            notes.append("no FATROP: not in this CasADi, or the model's stages are composed (its NLP is written "
+                         "out in SX)")
         return fatrop + [ipopt], notes
     if opts.method == "ipopt":
         return [ipopt], notes
@@ -53,6 +57,10 @@ def _sqp_backend(nlp: OCPNLP, opts: OCPOptions, steady_state, terminal, notes: l
     prob, N = nlp.prob, nlp.N
     if terminal is not None:
         notes.append("no SQP: its storage rotates about the steady state, not about the orbit")
+        return None
+    if prob.evaluation == "compose":
+        notes.append("no SQP: its derivatives are written out in SX, and this model's stages are composed "
+                     "(lqempc.evaluation); Ipopt solves it on the composed derivatives")
         return None
     if nlp.layout.terminal_equality and nlp.n_equalities > nlp.layout.nw:
         # more equations than unknowns: the SQP failed in every case tried (the reactor at N = 1,

@@ -150,6 +150,9 @@ class LQComparison(Result):
 
 #: directions of the comparison beyond two states: a budget that does not grow with nx
 DIRECTION_BUDGET = 16
+#: a model whose stages are composed (lqempc.evaluation: a real plant's size) gets this many radii and
+#: directions by default: 24 nonlinear solves per scheme instead of 128
+LARGE_RADII, LARGE_DIRECTIONS = 4, 6
 #: coordinate axes included (both signs) before the Sobol points on the sphere
 AXES_CAP = 4
 
@@ -385,8 +388,10 @@ def compare_lq_nl(prob: EconomicOCP, N: int, scheme, *, steady_state: Optional[S
     ss = steady_state if steady_state is not None else default_steady_state(prob)
     lqa = lqa if lqa is not None else linearize(prob, ss)
     lqs, sc = lqa.scaled(), lqa.scaling
-    radii = np.asarray(radii if radii is not None else default_radii(lqa), float)
-    D = np.asarray(directions if directions is not None else default_directions(prob.nx), float)
+    large = prob.evaluation == "compose"  # each solve costs a real plant's OCP: fewer of them
+    radii = np.asarray(radii if radii is not None else default_radii(lqa, LARGE_RADII if large else 8), float)
+    D = np.asarray(directions if directions is not None else
+                   default_directions(prob.nx, LARGE_DIRECTIONS if large else DIRECTION_BUDGET), float)
     D = D / np.linalg.norm(D, axis=1, keepdims=True)
     excluded, V, Vs = {}, None, None
     if s is Scheme.TERMINAL_EQUALITY:
@@ -410,20 +415,32 @@ class _Sweep:
         self.proj, self.proj_raw = proj, proj_raw
         self.keys = QUANTITIES + ("mu", "kkt") + (("lam_raw",) if proj is not None else ())
         self.failures, self.samples = [], []
+        self.lq_dead = 0  # directions whose LQ-OCP failed at their smallest radius
 
     def direction(self, j: int, d: np.ndarray, radii: np.ndarray) -> None:
-        """Along ``d`` from the largest radius down, each nonlinear solve warm-started from the
-        previous one (a far better guess than the steady state, and than the LQ solution)."""
+        """Along ``d`` from the smallest radius up, each nonlinear solve warm-started from the previous
+        one; the first from the steady state, an excellent guess that close to x̄ (Newton–Riccati converges
+        there where from the largest radius it could not: an 82-state column)."""
         prob, ss, sc = self.prob, self.ss, self.sc
-        prev, rows = None, []
-        for i, r in enumerate(radii):
+        prev, rows, first = None, [], True
+        for i, r in sorted(enumerate(radii), key=lambda ir: ir[1]):
             x0 = ss.x + r * sc.x * d
             if np.any(x0 < prob.x_lb) or np.any(x0 > prob.x_ub):
+                continue
+            if self.lq_dead >= 2:  # the LQ-OCP failed nearest to x̄ along two directions: it is structural
+                self._failed(i, j, r, d, "lq", None, "not tried: the LQ-OCP failed at the smallest radius of "
+                             "two directions")
                 continue
             b = self.lq.solve(x0)
             if not b.success:  # nothing to compare: the nonlinear OCP is not solved here
                 self._failed(i, j, r, d, "lq", b, "; the nonlinear OCP was not solved (nothing to compare)")
+                if first:
+                    self.lq_dead += 1
+                    first = False
+                    if self.lq_dead >= 2:
+                        continue
                 continue
+            first = False
             # not in scheme (i): its x_N = x̄ is rank-deficient wherever (A, B) has uncontrollable
             # modes, and a failing warm-started SQP there spends seconds in qrqp before Ipopt takes over
             a = self.nl.solve(x0, warm_start=prev if self.s is not Scheme.TERMINAL_EQUALITY else None)
@@ -438,18 +455,21 @@ class _Sweep:
 
     def _failed(self, i: int, j: int, r: float, d: np.ndarray, name: str, sol, note: str) -> None:
         self.failures.append({"radius": float(r), "direction": d.tolist(), "problem": name,
-                              "status": str(sol.status), "message": sol.message + note, "order": (i, j)})
+                              "status": str(sol.status) if sol is not None else "not tried",
+                              "message": (sol.message if sol is not None else "") + note, "order": (i, j)})
 
     def _record(self, j: int, rows: list) -> None:
         if not rows:
             return
         sc, lqa = self.sc, self.lqa
-        ref = _active_pattern(rows[-1][3], lqa, sc.cost, sc.rows)  # nearest to x̄
+        ref = _active_pattern(min(rows, key=lambda row: row[1])[3], lqa, sc.cost, sc.rows)  # nearest to x̄
         for i, r, d, a, b in rows:
             e = _errors(a, b, np.ones(lqa.nx), np.ones(lqa.nu), np.ones(sc.rows.size), 1.0, self.proj_raw)
             es = _errors(a, b, sc.x, sc.u, sc.rows, sc.cost, self.proj)
             e["kkt"] = es["kkt"] = lq_kkt_error(lqa, a, self.s, self.ss.x + r * sc.x * d, prob=self.prob)
-            changed = bool(np.any(_active_pattern(a, lqa, sc.cost, sc.rows) != ref))
+            # a sample whose nonlinear point solves the LQ-OCP (kkt at solver accuracy) has no approximation
+            # error to protect from a kink, whatever its multipliers (an LP's are not unique)
+            changed = bool(np.any(_active_pattern(a, lqa, sc.cost, sc.rows) != ref)) and es["kkt"] > KKT_FLOOR
             self.samples.append({"radius": float(r), "direction": d.tolist(), "order": (i, j),
                                  "active_set_changed": changed, "solvers": [a.solver, b.solver],
                                  "unique_primal": True if self.lq.fast else None, "unique_dual": None, "_lq": b,
@@ -564,13 +584,17 @@ def reachable_directions(lqa: LQApproximation, N: int, D: np.ndarray) -> tuple:
         return D, {"count": 0, "of": len(D), "reason": "x̄ is reachable from every direction",
                    "subspace_dim": lqa.nx}
     kept = []
-    for d in list(D) + [z * sgn for z in Z.T for sgn in (1, -1)]:
+    # the subspace's own basis (both signs) completes the directions, up to their number: a 68-dimensional
+    # reachable set (an 82-state column) added 136 directions, and as many failed solves
+    cap = max(len(D), min(2 * Z.shape[1], DIRECTION_BUDGET))
+    extra = [z * sgn for z in Z.T for sgn in (1, -1)][:cap]
+    for d in list(D) + extra:
         p = Z @ (Z.T @ d)
         n = np.linalg.norm(p)
         if n < 1e-8:
             continue
         p = p / n
-        if all(np.abs(p - q).max() > 1e-8 for q in kept):
+        if all(np.abs(p - q).max() > 1e-8 for q in kept) and len(kept) < cap:
             kept.append(p)
     moved = sum(1 for d in D if np.linalg.norm(d - Z @ (Z.T @ d)) > 1e-8)
     reason = (f"x_N = x̄ is reachable to first order in N = {N} steps only from a {Z.shape[1]}-dimensional "

@@ -254,6 +254,10 @@ def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float 
         if st is not None or method == "riccati":
             return st if st is not None else QuadraticStorage(
                 None, float("nan"), float("nan"), False, why, "DARE", rows, psd)
+        if method == "auto" and lqa.nx > SDP_MAX_NX:
+            return QuadraticStorage(None, float("nan"), float("nan"), False,
+                                    f"not computed: {why}, and the dense SDP is not used above nx = {SDP_MAX_NX} "
+                                    f"(this model has {lqa.nx} states; at 82 it took 9 minutes)", "none", rows, psd)
     st = _sdp(lqa, rows, psd, p_bound)
     if central and st.success and st.margin > 0:
         st = _sdp(lqa, rows, psd, p_bound, at=0.5 * min(st.margin, 1.0), max_margin=st.margin)
@@ -264,6 +268,9 @@ def quadratic_storage(lqa: LQApproximation, *, psd: bool = True, p_bound: float 
 #: states: its maximal-margin ``P`` conditions OSQP far better (reactor, x̂ = 0: 1 900 iterations
 #: against 27 400 with the Riccati storage at half the margin), and it is cheap there
 SDP_PSD_MAX_NX = 16
+#: "auto" never solves the dense storage SDP above this many states (its cost grows like nx⁶): where the
+#: O(n³) Riccati certificate does not apply (state rows in the critical cone) the storage is "not computed"
+SDP_MAX_NX = 24
 
 
 def _riccati(lqa: LQApproximation, rows: tuple, psd: bool, p_bound: float,

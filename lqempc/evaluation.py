@@ -152,30 +152,49 @@ class ExpandedStages(Stages):
 _TABLEAU = {"euler": ((0.0,), (1.0,)), "rk4": ((0.0, 0.5, 0.5, 1.0), (1 / 6, 1 / 3, 1 / 3, 1 / 6))}
 
 
-class _BlockPattern:
-    """A CasADi sparsity (``m × n``) repeated on the diagonal ``B`` times: the structure of a scipy CSC
-    matrix whose values are the ``B`` points' nonzeros, so that one sparse product serves every stage."""
+class _Pattern:
+    """The sparsity (``m × n``) of a Jacobian or Hessian of the right-hand side, repeated on the diagonal for
+    ``B`` points: one scipy CSC matrix per ``B`` (and its transpose, a CSR view of the same arrays) whose
+    values are overwritten at each product, so that one sparse product serves every stage."""
 
     def __init__(self, sp: "ca.Sparsity"):
         self.m, self.n = sp.size1(), sp.size2()
         self.colind = np.asarray(sp.colind(), np.int64)
         self.row = np.asarray(sp.row(), np.int64)
+        self.col = np.repeat(np.arange(self.n), np.diff(self.colind))
         self.nnz = self.row.size
         self._by_b = {}
 
-    def matrix(self, vals: np.ndarray):
-        """The block-diagonal CSC matrix of ``vals (B, nnz)``."""
-        import scipy.sparse as spm
-
-        B = vals.shape[0]
+    def _matrices(self, B: int):
         if B not in self._by_b:
+            import scipy.sparse as spm
+
             offs = np.arange(B, dtype=np.int64)
-            indptr = (self.colind[None, :-1] + (offs * self.nnz)[:, None]).ravel()
-            indptr = np.append(indptr, B * self.nnz)
+            indptr = np.append((self.colind[None, :-1] + (offs * self.nnz)[:, None]).ravel(), B * self.nnz)
             indices = (self.row[None, :] + (offs * self.m)[:, None]).ravel()
-            self._by_b[B] = (indptr, indices)
-        indptr, indices = self._by_b[B]
-        return spm.csc_matrix((vals.ravel(), indices, indptr), shape=(B * self.m, B * self.n))
+            data = np.zeros(B * self.nnz)
+            A = spm.csc_matrix((data, indices, indptr), shape=(B * self.m, B * self.n))
+            self._by_b[B] = (A, A.T, data)
+        return self._by_b[B]
+
+    def matmul(self, vals: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """``A_b X_b`` for every point ``b``: ``vals (B, nnz)``, ``X (B, n[, k])``."""
+        B = vals.shape[0]
+        A, _, data = self._matrices(B)
+        data[:] = vals.ravel()
+        return (A @ X.reshape((B * self.n,) + X.shape[2:])).reshape((B, self.m) + X.shape[2:])
+
+    def rmatmul(self, vals: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """``A_bᵀ Y_b`` for every point ``b``: ``Y (B, m[, k])``."""
+        B = vals.shape[0]
+        _, At, data = self._matrices(B)
+        data[:] = vals.ravel()
+        return (At @ Y.reshape((B * self.m,) + Y.shape[2:])).reshape((B, self.n) + Y.shape[2:])
+
+    def dense(self, vals: np.ndarray) -> np.ndarray:
+        out = np.zeros((vals.shape[0], self.m, self.n))
+        out[:, self.row, self.col] = vals
+        return out
 
 
 class ComposedStages(Stages):
@@ -225,7 +244,7 @@ class ComposedStages(Stages):
         yd, c = fc(y, u)
         Jy = ca.jacobian(yd, yu)
         Hy = ca.hessian(ca.dot(m, yd) + w * c, yu)[0]
-        self.J_pattern, self.H_pattern = _BlockPattern(Jy.sparsity()), _BlockPattern(Hy.sparsity())
+        self.J_pattern, self.H_pattern = _Pattern(Jy.sparsity()), _Pattern(Hy.sparsity())
         d1 = ca.Function(f"lqempc_d1_{prob.nx}", [y, u], [yd, Jy.nonzeros() and ca.vertcat(*Jy.nonzeros()),
                                                           c, ca.densify(ca.gradient(c, yu))])
         d2 = ca.Function(f"lqempc_d2_{prob.nx}", [y, u, m, w], [ca.vertcat(*Hy.nonzeros())])
@@ -253,15 +272,14 @@ class ComposedStages(Stages):
                 y = xs if kprev is None else xs + ci * dt * kprev
                 Ty = Ts if kprev is None else _plus_rows(Ts, ci * dt * dkprev, nx)
                 k, jv, c, gc = (np.array(a) for a in self._d1(y, U))
-                Jm = self.J_pattern.matrix(jv)
-                dk = (Jm @ Ty.reshape(B * nz, nz)).reshape(B, nx, nz)
+                dk = self.J_pattern.matmul(jv, Ty)
                 dx += bi * k
                 dT += bi * dk
                 if integrate:
                     ell += dt * bi * c
                     G += dt * bi * np.einsum("bi,bij->bj", gc, Ty)
                 if keep:
-                    evals.append((y, Ty, Jm, gc, bi, ci))
+                    evals.append((y, Ty, jv, gc, bi, ci))
                 kprev, dkprev = k, dk
             x, T = xs + dt * dx, _plus_rows(Ts, dt * dT, nx)
             if keep:
@@ -286,8 +304,7 @@ class ComposedStages(Stages):
         H = self._reverse(tape, U, LAM, sig)
         if self.cost != "integrate":
             hv = np.array(self._d2(np.asarray(X, float), U, np.zeros((B, nx)), sig.reshape(B, 1))[0])
-            H += self.h * self.H_pattern.matrix(hv).toarray().reshape(B, self.nz, B, self.nz)[
-                np.arange(B), :, np.arange(B), :]
+            H += self.h * self.H_pattern.dense(hv)
         h, hzt, Hh = self._h(X, U, np.atleast_2d(np.asarray(MUH, float)).reshape(B, self.nh))
         H = H + Hh
         return StageData(F, J, ell, G, h.copy(), hzt.transpose(0, 2, 1).copy(), 0.5 * (H + H.transpose(0, 2, 1)))
@@ -303,17 +320,16 @@ class ComposedStages(Stages):
         for evals in reversed(tape):
             sum_y, sum_dy = np.zeros_like(abar), np.zeros((B, nz, nz))
             ybar_next = dybar_next = c_next = None
-            for y, Ty, Jm, gc, bi, ci in reversed(evals):
+            for y, Ty, jv, gc, bi, ci in reversed(evals):
                 kbar = dt * bi * abar
                 dkbar = dt * bi * dabar[:, :nx, :]
                 if ybar_next is not None:
                     kbar = kbar + c_next * dt * ybar_next
                     dkbar = dkbar + c_next * dt * dybar_next
                 w = sig * dt * bi if integrate else np.zeros(B)
-                zbar = (Jm.T @ kbar.reshape(B * nx)).reshape(B, nz) + w[:, None] * gc  # adjoint of (y, u)
+                zbar = self.J_pattern.rmatmul(jv, kbar) + w[:, None] * gc  # adjoint of (y, u)
                 hv = np.array(self._d2(y, U, kbar, w.reshape(B, 1))[0])
-                dzbar = ((Jm.T @ dkbar.reshape(B * nx, nz)).reshape(B, nz, nz)
-                         + (self.H_pattern.matrix(hv) @ Ty.reshape(B * nz, nz)).reshape(B, nz, nz))
+                dzbar = self.J_pattern.rmatmul(jv, dkbar) + self.H_pattern.matmul(hv, Ty)
                 sum_y += zbar[:, :nx]
                 sum_dy += dzbar  # the input rows accumulate the inputs' adjoint derivative
                 ybar_next, dybar_next, c_next = zbar[:, :nx], dzbar[:, :nx, :], ci

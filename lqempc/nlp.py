@@ -138,6 +138,34 @@ class OCPNLP:
                             sx if L.terminal_equality else np.zeros(0)])
         return d, r, float(sc.cost)
 
+    def stage_nlp(self, scales=None):
+        """This NLP (unrotated) as a :class:`lqempc.stage_nlp.StageNLP`: Ipopt on the stage evaluator, for
+        models whose stages are composed (:mod:`lqempc.evaluation`)."""
+        import scipy.sparse as spm
+
+        from .stage_nlp import Block, StageNLP
+
+        prob, L, N, ss = self.prob, self.layout, self.N, self.ss
+        nx, nu, nh = prob.nx, prob.nu, prob.nh
+        xi = lambda k: np.arange(k * nx, (k + 1) * nx)
+        ui = lambda k: L.nX + np.arange(k * nu, (k + 1) * nu)
+        points = [(xi(k), ui(k)) for k in range(N)]
+        if L.aux:
+            points.append((xi(N), L.nX + L.nU + np.arange(nu)))
+        first = spm.csr_matrix((-np.ones(nx), (np.arange(nx), xi(0))), shape=(nx, L.nw))
+        blocks = [Block("linear", A=first, Ap=spm.identity(nx, format="csr"), b=np.zeros(nx)),
+                  Block("dynamics", points=tuple(range(N)), nxt=tuple(xi(k + 1) for k in range(N)))]
+        if L.aux:
+            blocks.append(Block("path", points=tuple(range(N + 1))))
+        if L.terminal_equality:
+            last = spm.csr_matrix((np.ones(nx), (np.arange(nx), xi(N))), shape=(nx, L.nw))
+            blocks.append(Block("linear", A=last, b=-ss.x))
+        c = np.zeros(L.nw)
+        if self.scheme is Scheme.LINEAR_PENALTY:
+            c[xi(N)] = ss.lam
+        sigma = [1.0] * N + ([0.0] if L.aux else [])
+        return StageNLP(prob, L.nw, nx, points, blocks, sigma, c=c, scales=scales)
+
     def scaled_nlp(self) -> tuple:
         """The plain NLP in scaled variables: ``(nlp, d_w, r_g, c)`` with ``w = d_w w̃``, rows ``g / r_g`` and
         the objective ``f / c`` (:meth:`scales`); :meth:`unscale` maps a result back."""

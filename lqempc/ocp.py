@@ -152,6 +152,8 @@ class OCPSolver:
         self.backends, self.notes = build_chain(self.nlp, self.options, ss, terminal)
         self.cold_retry = ColdRetry(enabled=terminal is None)
         self.recall = SolutionRecall(prob, self.options.recall)
+        self._previous: Optional[OCPSolution] = None  # the last successful solution of this solver
+        self._unshifted_first = False  # Newton–Riccati starts from the unshifted previous solution first
 
     @property
     def method(self) -> str:
@@ -180,8 +182,11 @@ class OCPSolver:
             Raise :class:`SolverError` instead of returning ``success=False``.
         """
         x0 = check_state(self.prob, x0)
+        previous = self._previous
         if warm_start is None:
             self.recall.clear()  # a cold solve starts a new loop: it must not depend on earlier ones
+            previous = self._previous = None
+            self._unshifted_first = False
         elif isinstance(warm_start, OCPSolution):
             warm_start = self.recall.revisited(x0) or warm_start  # the same x̂ seen before: its solution
         guess = guess_from(self.nlp, x0, warm_start)
@@ -191,7 +196,23 @@ class OCPSolver:
                 attempts.append(Attempt(backend.name, Status.DECLINED,
                                         f"failed {getattr(backend, 'failures', 0)} times in a row"))
                 continue
-            sol, att = self._attempt(backend, x0, guess)
+            two = isinstance(backend, NewtonBackend) and _shifted_from(warm_start, previous)
+            starts = [(guess, ""), (guess_from(self.nlp, x0, previous), "from the previous solution, unshifted: ")] \
+                if two else [(guess, "")]
+            if two and self._unshifted_first:
+                starts.reverse()
+            sol, att = self._attempt(backend, x0, starts[0][0])
+            att = Attempt(att.solver, att.status, (starts[0][1] + att.reason).rstrip(": "), att.time)
+            if not _ok(sol) and two:
+                # a shifted start repeats the last stage, and with it a working set the tail of the next
+                # solution need not have (the column: its holdup bounds at k = N, x_D at N - 1): the previous
+                # solution as it was, unshifted, before the steady state; the one that worked goes first next
+                attempts.append(att)
+                total += att.time
+                sol, att = self._attempt(backend, x0, starts[1][0])
+                att = Attempt(att.solver, att.status, (starts[1][1] + att.reason).rstrip(": "), att.time)
+                if _ok(sol):
+                    self._unshifted_first = not self._unshifted_first
             if not _ok(sol) and self.cold_retry.wanted(backend, warm_start):
                 attempts.append(att)  # the warm start declined: once more from the steady state
                 total += att.time
@@ -205,6 +226,7 @@ class OCPSolver:
                     sol, dt = polish(self.backends, self.layout, x0, sol)
                     total += dt
                 self.recall.add(x0, sol)
+                self._previous = sol
                 return finished(sol, self.notes, attempts, total)
             attempts.append(att)
             last = sol if sol is not None else last
@@ -220,6 +242,13 @@ class OCPSolver:
 
 def _ok(sol: Optional[OCPSolution]) -> bool:
     return sol is not None and sol.success
+
+
+def _shifted_from(warm, previous) -> bool:
+    """``warm`` is ``previous`` shifted one stage (:func:`lqempc.shift_solution`)."""
+    return (isinstance(warm, OCPSolution) and isinstance(previous, OCPSolution) and warm is not previous
+            and warm.x.shape == previous.x.shape and np.array_equal(warm.x[:-1], previous.x[1:])
+            and np.array_equal(warm.u[:-1], previous.u[1:]))
 
 
 @keyword_only("steady_state")

@@ -28,11 +28,15 @@ Models from the economic MPC literature, with their published data
 - :func:`cstr_cvodes`: the paper's reactor in continuous time with a CVODES
   integrator as dynamics.
 
+A model of real-plant size: :func:`distillation_column`, Skogestad's column A
+(82 states, composed evaluation, :mod:`lqempc.evaluation`).
+
 :data:`ZOO` maps a short name to each factory.
 """
 
 from .continuous import bailey, van_de_vusse
 from .cstr import cstr, cstr_chain
+from .distillation import distillation_column
 from .examples import active_indefinite, bound_active, indefinite_storage, lq_example
 from .literature import (ModelZoo, cstr_cvodes, ethylene_oxide, evaporator, growth, gruene_linear,
                          jacketed_cstr, quadruple_tank, williams_otto)
@@ -56,4 +60,4 @@ ZOO = ModelZoo({
 __all__ = ["cstr", "lq_example", "bound_active", "indefinite_storage", "active_indefinite",
            "van_de_vusse", "bailey", "cstr_chain",
            "williams_otto", "ethylene_oxide", "jacketed_cstr", "evaporator", "growth", "quadruple_tank",
-           "gruene_linear", "cstr_cvodes", "ZOO"]
+           "gruene_linear", "cstr_cvodes", "distillation_column", "ZOO"]

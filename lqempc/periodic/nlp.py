@@ -32,17 +32,20 @@ class OrbitNLP:
     def __init__(self, prob: EconomicOCP, P: int, ipopt: "dict | None" = None):
         self.prob, self.P = prob, P
         nx, nu, nh = prob.nx, prob.nu, prob.nh
-        x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
-        stage = ca.Function("stage", [x, u], [prob.f(x, u), prob.ell(x, u), prob.h(x, u)])
-        w = ca.MX.sym("w", P * (nx + nu))
-        X = ca.reshape(w[:P * nx], nx, P)
-        U = ca.reshape(w[P * nx:], nu, P)
-        F, L, H = stage.map(P)(X, U)
-        gaps = F - ca.horzcat(X[:, 1:], X[:, :1])
-        opts = {"ipopt": {**IPOPT_ORBIT, **(ipopt or {})}, "print_time": False, "error_on_fail": False,
-                "expand": True}
-        self.solver = ca.nlpsol(f"orbit_{P}", "ipopt", {"x": w, "f": ca.sum2(L), "g": ca.vertcat(ca.vec(gaps),
-                                                                                               ca.vec(H))}, opts)
+        if prob.evaluation == "compose":  # the composed stages' derivatives (lqempc.stage_nlp)
+            self.solver = _stage_orbit_nlp(prob, P).solver(f"orbit_{P}", {**IPOPT_ORBIT, **(ipopt or {})})
+        else:
+            x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+            stage = ca.Function("stage", [x, u], [prob.f(x, u), prob.ell(x, u), prob.h(x, u)])
+            w = ca.MX.sym("w", P * (nx + nu))
+            X = ca.reshape(w[:P * nx], nx, P)
+            U = ca.reshape(w[P * nx:], nu, P)
+            F, L, H = stage.map(P)(X, U)
+            gaps = F - ca.horzcat(X[:, 1:], X[:, :1])
+            opts = {"ipopt": {**IPOPT_ORBIT, **(ipopt or {})}, "print_time": False, "error_on_fail": False,
+                    "expand": True}
+            self.solver = ca.nlpsol(f"orbit_{P}", "ipopt", {"x": w, "f": ca.sum2(L),
+                                                            "g": ca.vertcat(ca.vec(gaps), ca.vec(H))}, opts)
         self.lbw = self.pack(np.tile(prob.x_lb, (P, 1)), np.tile(prob.u_lb, (P, 1)))
         self.ubw = self.pack(np.tile(prob.x_ub, (P, 1)), np.tile(prob.u_ub, (P, 1)))
         self.lbg = np.concatenate([np.zeros(P * nx), np.full(P * nh, -np.inf)])
@@ -75,6 +78,19 @@ class OrbitNLP:
         return {"X": X, "U": U, "lam": lam, "mu": mu, "cost": float(res["f"]), "success": bool(st["success"]),
                 "return_status": str(st["return_status"]), "iterations": int(st.get("iter_count", 0)),
                 "time": time.perf_counter() - t0}
+
+
+def _stage_orbit_nlp(prob: EconomicOCP, P: int):
+    """The periodic problem as a :class:`lqempc.stage_nlp.StageNLP` (models whose stages are composed)."""
+    from ..stage_nlp import Block, StageNLP
+
+    nx, nu = prob.nx, prob.nu
+    xi = lambda k: np.arange(k * nx, (k + 1) * nx)
+    ui = lambda k: P * nx + np.arange(k * nu, (k + 1) * nu)
+    blocks = [Block("dynamics", points=tuple(range(P)), nxt=tuple(xi((k + 1) % P) for k in range(P)))]
+    if prob.nh:
+        blocks.append(Block("path", points=tuple(range(P))))
+    return StageNLP(prob, P * (nx + nu), 0, [(xi(k), ui(k)) for k in range(P)], blocks, [1.0] * P)
 
 
 #: periods whose solvers are kept per model (least recently used dropped first)

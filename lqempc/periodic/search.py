@@ -183,7 +183,7 @@ def best_periodic_operation(prob: EconomicOCP, periods: Iterable = range(1, 21),
     ps = as_periods(periods)
     ss = steady_state if steady_state is not None else _steady_state_or_none(prob)
     x0 = ss.x if ss is not None and ss.success else None
-    found, records, done, skipped, used = {}, [], [], [], 0
+    found, records, done, skipped, used, stopped = {}, [], [], [], 0, False
     for P in ps:
         guesses = [(X, U if U is not None else np.tile(ss.u, (P, 1))) for X, U in _seeds(prob, P, x0, found,
                                                                                         n_phases)]
@@ -203,8 +203,9 @@ def best_periodic_operation(prob: EconomicOCP, periods: Iterable = range(1, 21),
                         "status": str(orb.status), "minimal_period": orb.minimal_period or P})
         if stop_at_witness and orb.success and np.isfinite(orb.gain) and orb.gain > tol:
             skipped += [q for q in ps if q > P]
+            stopped = True
             break
-    return _summary(tuple(done), found, records, tol, tuple(skipped), stop_at_witness)
+    return _summary(tuple(done), found, records, tol, tuple(skipped), stopped)
 
 
 def _summary(ps: tuple, found: dict, records: list, tol: float, skipped: tuple = (),
@@ -214,7 +215,7 @@ def _summary(ps: tuple, found: dict, records: list, tol: float, skipped: tuple =
     good = sorted({id(o): o for o in (found[P].reduced() for P in found) if o.success}.values(),
                   key=lambda o: o.period)
     common = dict(periods=ps, records=tuple(records), starts=starts, successes=successes, tol=tol,
-                  orbits=orbits, skipped=skipped, stopped=bool(stopped and skipped))
+                  orbits=orbits, skipped=skipped, stopped=bool(stopped))
     if not good:
         st = sorted({r["status"] for r in records}) or ["not_computed"]
         return PeriodicSearch(None, beats=False, success=False, status=Status(st[0]) if len(st) == 1 else Status.FAILED,

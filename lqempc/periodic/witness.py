@@ -21,6 +21,8 @@ __all__ = ["steady_state_witness", "CHECK_PERIODS", "exact_lq"]
 CHECK_PERIODS = tuple(range(2, 13))
 #: the check's budget of starts (Ipopt solves) over all its periods; P = 2..12 takes 45
 CHECK_MAX_STARTS = 48
+#: the budget for models whose stages are composed (lqempc.evaluation), with one sinusoid per period
+CHECK_MAX_STARTS_LARGE = 10
 
 
 def exact_lq(prob: EconomicOCP) -> bool:
@@ -89,9 +91,10 @@ def steady_state_witness(prob: EconomicOCP, ss: SteadyState, lqa, *, periods=Non
     >>> holds, data["periods"], data["successes"]
     (None, [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12], 45)
     """
+    large = prob.evaluation == "compose"  # a real plant's size: one NLP of P·nx states per start
     search = periods if isinstance(periods, PeriodicSearch) else best_periodic_operation(
-        prob, periods if periods is not None else CHECK_PERIODS, steady_state=ss, n_phases=2,
-        max_starts=CHECK_MAX_STARTS, stop_at_witness=True)
+        prob, periods if periods is not None else CHECK_PERIODS, steady_state=ss, n_phases=1 if large else 2,
+        max_starts=CHECK_MAX_STARTS_LARGE if large else CHECK_MAX_STARTS, stop_at_witness=True)
     data = {"searched": search.searched(), "periods": list(search.periods), "records": list(search.records),
             "starts": search.starts, "successes": search.successes, "tol": search.tol}
     if search.beats:
