@@ -1,6 +1,7 @@
 """Benchmarks of lqempc (a script, not a test).
 
-    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|reproduce|scale|peers|warm|all] [--repeats K]
+    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|reproduce|scale|plants|peers|warm|all]
+                             [--repeats K]
                               [--rows TEXT]   (peers: only the rows whose label contains TEXT)
 
 Every ratio is measured side by side in one run; medians over ``--repeats``.
@@ -423,10 +424,7 @@ class _StagewisePeer:
             opts = {"ipopt": {"print_level": 0, "sb": "yes"}, "print_time": False}
         self.S = ca.nlpsol(f"peer_{solver}", solver, nlp, opts)
         self.lbg, self.ubg = np.where(np.array(eq), 0.0, -np.inf), np.zeros(len(eq))
-        self.lbx = np.concatenate([np.concatenate([prob.x_lb, prob.u_lb])] * N + [prob.x_lb])
-        self.ubx = np.concatenate([np.concatenate([prob.x_ub, prob.u_ub])] * N + [prob.x_ub])
-        self.prob, self.N = prob, N
-        self.w = np.concatenate([np.concatenate([ss.x, ss.u])] * N + [ss.x])
+        _stagewise_bounds(self, prob, N, ss)
 
     def step(self, x):
         """One warm-started solve from x (the guess: the last solution shifted one stage)."""
@@ -451,6 +449,14 @@ def _peer_rows():
             ("van de Vusse (Q_K <= 0 active)", lq.models.van_de_vusse, None),
             ("evaporator (X2 >= 25 active)", lq.models.evaporator, None),
             ("jacketed CSTR (T <= 420, h active)", lq.models.jacketed_cstr, None)]
+
+
+def _stagewise_bounds(peer, prob, N: int, ss) -> None:
+    """A stage-wise peer's bounds on ``w = (x_0, u_0, ..., x_N)`` and its first guess, the steady state."""
+    peer.lbx = np.concatenate([np.concatenate([prob.x_lb, prob.u_lb])] * N + [prob.x_lb])
+    peer.ubx = np.concatenate([np.concatenate([prob.x_ub, prob.u_ub])] * N + [prob.x_ub])
+    peer.prob, peer.N = prob, N
+    peer.w = np.concatenate([np.concatenate([ss.x, ss.u])] * N + [ss.x])
 
 
 def _lqempc_solver(prob, N, ss, recall: bool):
@@ -511,6 +517,207 @@ def bench_peers(repeats: int, N: int = 20, steps: int = 30, rows: str = "") -> N
               flush=True)
 
 
+class _PlantPeer:
+    """A large ODE model as a user writes it for plain CasADi: an SX function of the right-hand side, RK4
+    composed in MX (one call per stage of every substep), multiple shooting with ``F.map(N)``, stage-wise order
+    (x_0, u_0, …, x_N) for FATROP, nothing expanded (expanded, the column's NLP ran out of 24 GB)."""
+
+    def __init__(self, prob, N, ss, solver: str):
+        import casadi as ca
+
+        info = prob.continuous
+        fc, steps, h = info["fc"], info["steps"], info["h"]
+        nx, nu = prob.nx, prob.nu
+        x, u = ca.MX.sym("x", nx), ca.MX.sym("u", nu)
+        dt, xk, c = h / steps, x, 0
+        for _ in range(steps):
+            k1, c1 = fc(xk, u)
+            k2, c2 = fc(xk + dt / 2 * k1, u)
+            k3, c3 = fc(xk + dt / 2 * k2, u)
+            k4, c4 = fc(xk + dt * k3, u)
+            c = c + dt / 6 * (c1 + 2 * c2 + 2 * c3 + c4)
+            xk = xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        F = ca.Function("F", [x, u], [xk, c])
+        self.F = F
+        w = ca.MX.sym("w", N * (nx + nu) + nx)
+        blk = nx + nu
+        X = ca.horzcat(*[w[k * blk:k * blk + nx] for k in range(N + 1)])
+        U = ca.horzcat(*[w[k * blk + nx:(k + 1) * blk] for k in range(N)])
+        Fx, L = F.map(N)(X[:, :N], U)
+        g = ca.vec(X[:, 1:] - Fx)
+        J = ca.sum2(L) + ca.dot(ss.lam, X[:, N])
+        if solver == "fatrop":
+            opts = {"structure_detection": "auto", "equality": [True] * (N * nx), "print_time": False,
+                    "fatrop": {"print_level": 0}}
+        else:
+            opts = {"ipopt": {"print_level": 0, "sb": "yes"}, "print_time": False}
+        t0 = time.perf_counter()
+        self.S = ca.nlpsol(f"plant_{solver}", solver, {"x": w, "f": J, "g": g}, opts)
+        self.build = time.perf_counter() - t0
+        _stagewise_bounds(self, prob, N, ss)
+
+    def step(self, x):
+        nx, nu, N = self.prob.nx, self.prob.nu, self.N
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        lbx[:nx] = ubx[:nx] = x
+        t0 = time.perf_counter()
+        r = self.S(x0=np.clip(self.w, lbx, ubx), lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+        dt = time.perf_counter() - t0
+        z = np.asarray(r["x"]).ravel()
+        blk = nx + nu
+        self.w = np.concatenate([z[blk:N * blk], z[-nx:], z[(N - 1) * blk + nx:N * blk], z[-nx:]])
+        return z[nx:nx + nu].copy(), float(r["f"]), dt, bool(self.S.stats()["success"]), \
+            int(self.S.stats().get("iter_count", 0))
+
+
+def _plain_sop(prob, guess):
+    """The steady-state problem of a large ODE model as a user writes it: MX, RK4 composed, Ipopt defaults."""
+    import casadi as ca
+
+    nx = prob.nx
+    info = prob.continuous
+    fc, steps, h = info["fc"], info["steps"], info["h"]
+    z = ca.MX.sym("z", nx + prob.nu)
+    xk, c, dt = z[:nx], 0, h / steps
+    for _ in range(steps):
+        k1, c1 = fc(xk, z[nx:])
+        k2, c2 = fc(xk + dt / 2 * k1, z[nx:])
+        k3, c3 = fc(xk + dt / 2 * k2, z[nx:])
+        k4, c4 = fc(xk + dt * k3, z[nx:])
+        c = c + dt / 6 * (c1 + 2 * c2 + 2 * c3 + c4)
+        xk = xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    t0 = time.perf_counter()
+    S = ca.nlpsol("plain_sop", "ipopt", {"x": z, "f": c, "g": xk - z[:nx]},
+                  {"ipopt": {"print_level": 0, "sb": "yes"}, "print_time": False})
+    r = S(x0=guess, lbx=np.concatenate([prob.x_lb, prob.u_lb]), ubx=np.concatenate([prob.x_ub, prob.u_ub]),
+          lbg=0, ubg=0)
+    return time.perf_counter() - t0, np.asarray(r["x"]).ravel(), float(r["f"])
+
+
+def _peak_memory_gb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 ** 2
+
+
+def bench_plants(repeats: int, N: int = 20, steps: int = 8) -> None:
+    """Skogestad's column A (82 states, composed evaluation) beside plain CasADi/Ipopt and FATROP, and a chain of
+    100 reactors (200 states) beside FATROP: the steps of a real plant's analysis, in one run."""
+    import casadi as ca
+
+    from lqempc.models.distillation import nominal_guess
+
+    prob = lq.models.distillation_column()
+    guess = nominal_guess(prob)
+    print("\nSkogestad's column A: 82 states, 2 inputs, RK4 with 15 substeps a minute, x_D >= 0.99 active;"
+          f" N = {N}, scheme (iii)")
+    from lqempc.evaluation import stages_of
+
+    t0 = time.perf_counter()
+    stages_of(prob)
+    t_cc = time.perf_counter() - t0
+    t_peer, z_peer, c_peer = _plain_sop(prob, guess)
+    t0 = time.perf_counter()
+    ss = lq.solve_steady_state(prob, initial_guesses=[guess])
+    t_sop = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ss_auto = lq.solve_steady_state(prob)
+    t_auto = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    lqa = lq.linearize(prob, ss)
+    t_lin = time.perf_counter() - t0
+    print(f"  compiled right-hand side loaded or built in {t_cc:.2f} s (cached on disk: lqempc.compiled)")
+    print(f"  steady-state problem: plain Ipopt {t_peer:.2f} s, lqempc {t_sop:.2f} s from the same start "
+          f"({t_sop / t_peer:.2f}x), {t_auto:.2f} s with its own starts ({ss_auto.message.split('; ')[1]}); "
+          f"|Δu| = {np.abs(ss.u - z_peer[prob.nx:]).max():.1e}, Δcost = {abs(ss.cost - c_peer):.1e}")
+    print(f"  linearize: {t_lin:.3f} s ({t_lin / t_peer:.3f}x the plain SOP), W eigenvalues in "
+          f"[{np.linalg.eigvalsh(lqa.W).min():.3g}, {np.linalg.eigvalsh(lqa.W).max():.3g}]")
+    x0 = ss.x.copy()
+    nt = prob.nx // 2
+    k = np.arange(nt)
+    x0[:nt] = ss.x[:nt] + 0.1 * ss.x[:nt] * (1 - ss.x[:nt]) * np.sin(np.pi * (k + 0.5) / nt)
+    x0[nt - 1] = max(x0[nt - 1], prob.x_lb[nt - 1] + 1e-4)
+    x0[nt:] = ss.x[nt:] * (1 + 0.04 * np.cos(np.pi * k / 5))
+    x0 = np.clip(x0, prob.x_lb, prob.x_ub)
+    plain = _PlantPeer(prob, N, ss, "ipopt")
+    u_p, c_p, t_p, ok_p, it_p = plain.step(x0)
+    t0 = time.perf_counter()
+    solver = lq.OCPSolver(prob, N, "iii", steady_state=ss)
+    sol = solver.solve(x0)
+    t_l = time.perf_counter() - t0
+    du = float(np.abs(sol.u[0] - u_p).max() / 10.0)
+    print(f"  cold OCP: plain Ipopt {plain.build + t_p:.1f} s (build {plain.build:.1f} s, {it_p} iterations), lqempc "
+          f"{t_l:.1f} s ({sol.solver}): {(plain.build + t_p) / t_l:.1f}x; first input |Δu| = {du:.1e} of the range, "
+          f"Δcost = {abs(sol.cost - c_p) / max(1.0, abs(c_p)):.1e} (relative)")
+    t0 = time.perf_counter()
+    lq.check_assumptions(prob, steady_state=ss, N=N)
+    t_chk = time.perf_counter() - t0
+    print(f"  check_assumptions(N = {N}): {t_chk:.1f} s ({t_chk / (plain.build + t_p):.2f}x one plain cold OCP)")
+    runs = {}
+    peers = [("lqempc", None)] + [(n, _PlantPeer(prob, N, ss, n)) for n in ("ipopt", "fatrop")
+                                  if n == "ipopt" or ca.has_nlpsol("fatrop")]
+    for name, peer in peers:
+        if peer is None:
+            last, u = sol, sol.u[0]
+        else:
+            u = peer.step(x0)[0]  # its cold solve: the loop below is warm
+        x, ts, us = x0.copy(), [], []
+        for _ in range(steps):
+            x = np.asarray(prob.f(x, u), float).ravel()
+            if peer is None:
+                last = solver.solve(x, warm_start=lq.shift_solution(last))
+                u, dt = last.u[0], last.solve_time
+            else:
+                u, _, dt, _, _ = peer.step(x)
+            ts.append(dt)
+            us.append(np.array(u))
+        runs[name] = (statistics.median(ts), np.array(us))
+    tl = runs["lqempc"][0]
+    line = f"  warm closed-loop step (median of {steps}): lqempc {tl:.3f} s"
+    for name in ("ipopt", "fatrop"):
+        if name in runs:
+            d = float(np.abs(runs[name][1] - runs["lqempc"][1]).max() / 10.0)
+            line += f", {name} {runs[name][0]:.3f} s ({runs[name][0] / tl:.1f}x, max |Δu| {d:.1e} of the range)"
+    print(line)
+    print(f"  peak memory of this process so far: {_peak_memory_gb():.2f} GB")
+    bench_chain200(repeats, N)
+
+
+def bench_chain200(repeats: int, N: int = 20, steps: int = 10) -> None:
+    """A chain of 100 of the paper's reactors (200 states, expanded), warm closed-loop steps beside FATROP."""
+    import casadi as ca
+
+    prob = lq.models.cstr_chain(100)
+    ss = lq.solve_steady_state(prob, n_starts=1)
+    sc = lq.linearize(prob, ss).scaling
+    x0 = np.clip(ss.x + 0.05 * sc.x * np.where(np.arange(prob.nx) % 2, -1.0, 1.0), prob.x_lb, prob.x_ub)
+    print(f"\nReactor chain of 100 tanks: 200 states, 1 input; N = {N}, scheme (iii), {steps} warm steps")
+    runs = {}
+    for name in ("lqempc",) + (("fatrop",) if ca.has_nlpsol("fatrop") else ()) + ("ipopt",):
+        solver = _StagewisePeer(prob, N, ss, name) if name != "lqempc" else lq.OCPSolver(prob, N, "iii",
+                                                                                            steady_state=ss)
+        x, guess, ts, us = x0.copy(), None, [], []
+        for i in range(steps + 1):
+            if name == "lqempc":
+                s_ = solver.solve(x, warm_start=guess)
+                guess = lq.shift_solution(s_)
+                u, dt = s_.u[0], s_.solve_time
+            else:
+                u, _, dt, _ = solver.step(x)
+            if i:
+                ts.append(dt)
+            us.append(u)
+            x = np.asarray(prob.f(x, u), float).ravel()
+        runs[name] = (statistics.median(ts), np.array(us))
+    tl = runs["lqempc"][0]
+    line = f"  median warm step: lqempc {1e3 * tl:.1f} ms"
+    for name in ("fatrop", "ipopt"):
+        if name in runs:
+            d = float(np.abs(runs[name][1] - runs["lqempc"][1]).max() / sc.u.max())
+            line += f", {name} {1e3 * runs[name][0]:.1f} ms ({runs[name][0] / tl:.1f}x, max |Δu| {d:.1e} of the range)"
+    print(line)
+
+
 def bench_warm(repeats: int, steps: int = 40) -> None:
     """Closed-loop warm starts: the shifted previous solution against the previous solution as it is."""
     print(f"\nWarm starts, {steps}-step closed loops (simulate_closed_loop), median step time [ms], best of "
@@ -543,7 +750,7 @@ def bench_warm(repeats: int, steps: int = 40) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "models", "reproduce", "scale",
-                                                      "peers", "warm", "all"])
+                                                      "plants", "peers", "warm", "all"])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--rows", default="", help="peers: only the rows whose label contains this text")
     args = ap.parse_args()
@@ -565,6 +772,8 @@ def main() -> None:
         bench_peers(args.repeats, rows=args.rows)
     if args.section in ("scale", "all"):
         bench_scale(args.repeats)
+    if args.section in ("plants", "scale", "all"):
+        bench_plants(args.repeats)
 
 
 if __name__ == "__main__":

@@ -372,8 +372,10 @@ def lq_ocp_convex(ctx: CheckContext):
         good = [bool(np.all(e > rr.tolerance)) for e in rr.pivot_eigenvalues]  # stage 0 first
         suffix_ok = np.flip(np.cumprod(np.flip(good))).astype(bool)  # stages k..N-1 all positive
         at_N = lq_ocp_convexity(lqs, N, s)
-        per[s.value] = {"tested": list(range(1, N + 1)),
-                        "strictly_convex": [n for n in range(1, N + 1) if suffix_ok[N - n]],
+        convex_n = [n for n in range(1, N + 1) if suffix_ok[N - n]]
+        if at_N.inertia == "dense eigenvalues":  # the pivots lost digits: every horizon by the dense test
+            convex_n = [n for n in range(1, N + 1) if lq_ocp_convexity(lqs, n, s).strictly_convex]
+        per[s.value] = {"tested": list(range(1, N + 1)), "strictly_convex": convex_n,
                         "at_N": at_N.to_dict(), "evidence": at_N.evidence()}
     ok = all(N in d["strictly_convex"] for d in per.values())
 
@@ -445,7 +447,7 @@ def _second_order_one(ctx: CheckContext, s: Scheme) -> dict:
             "second order": slopes, "not second order": slopes,
             "not computed": f"too few radii solved ({len(cmp.failures)} failed solves)"}[cmp.outcome] + unique
     holds = {"exact": True, "second order": True, "not second order": False, "not computed": None}[cmp.outcome]
-    out.update(holds=holds, text=text + changed)
+    out.update(holds=holds, text=text + changed + f"; {cmp.solves} nonlinear OCP solves", solves=cmp.solves)
     return out
 
 

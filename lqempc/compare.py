@@ -80,6 +80,8 @@ class LQComparison(Result):
         what is not unique.
     unique : bool
         No quantity is ``"not unique"``.
+    solves : int
+        Nonlinear OCP solves made (at most two per radius and direction).
     scheme : Scheme
     N : int
     directions : ndarray
@@ -123,6 +125,7 @@ class LQComparison(Result):
     active_set_changed: list = field(default_factory=list)
     scaled_errors: dict = field(default_factory=dict)
     unique: bool = True
+    solves: int = 0
 
     _exclude = ("samples", "unobservable_basis")
 
@@ -416,6 +419,7 @@ class _Sweep:
         self.keys = QUANTITIES + ("mu", "kkt") + (("lam_raw",) if proj is not None else ())
         self.failures, self.samples = [], []
         self.lq_dead = 0  # directions whose LQ-OCP failed at their smallest radius
+        self.solves = 0  # nonlinear OCP solves made
 
     def direction(self, j: int, d: np.ndarray, radii: np.ndarray) -> None:
         """Along ``d`` from the smallest radius up, each nonlinear solve warm-started from the previous
@@ -444,8 +448,10 @@ class _Sweep:
             # not in scheme (i): its x_N = x̄ is rank-deficient wherever (A, B) has uncontrollable
             # modes, and a failing warm-started SQP there spends seconds in qrqp before Ipopt takes over
             a = self.nl.solve(x0, warm_start=prev if self.s is not Scheme.TERMINAL_EQUALITY else None)
+            self.solves += 1
             if not a.success and prev is not None:
                 a = self.nl.solve(x0)
+                self.solves += 1
             prev = a if a.success else None
             if a.success:
                 rows.append((i, r, d, a, b))
@@ -520,7 +526,7 @@ class _Sweep:
         return LQComparison(radii=radii, errors=errors, order=order, scheme=self.s, N=N, directions=D,
                             failures=self.failures, samples=self.samples, excluded=excluded,
                             unobservable_basis=V, outcomes=outcomes, outcome=_overall(outcomes),
-                            active_set_changed=changed, scaled_errors=scaled, unique=unique)
+                            active_set_changed=changed, scaled_errors=scaled, unique=unique, solves=self.solves)
 
 
 #: the uniqueness flag of each compared quantity's samples

@@ -57,6 +57,10 @@ class Convexity(Result):
         each is one negative and one positive eigenvalue of the reduced
         Hessian although no pivot is negative
         (:class:`lqempc.riccati.RiccatiResult`).
+    inertia : str
+        What decided the counts: ``"Riccati pivots"``, or ``"dense eigenvalues"`` where the
+        problem is small enough for the dense, backward-stable test and the pivots disagreed with
+        it (a nearly uncontrollable terminal constraint makes the null-space recursion lose digits).
 
     Examples
     --------
@@ -78,13 +82,16 @@ class Convexity(Result):
     min_eigenvalue: Optional[float]
     feasible_everywhere: bool = True
     n_coupled: int = 0
+    inertia: str = "Riccati pivots"
 
     def evidence(self) -> str:
         """``"reduced Hessian eigenvalue -0.31"`` (or the Riccati pivot when not computed)."""
         if self.min_eigenvalue is not None:
+            dense = ("; inertia from the dense eigenvalues, the Riccati pivots having lost digits"
+                     if self.inertia == "dense eigenvalues" else "")
             if self.convex and self.min_eigenvalue < 0:  # round-off of a zero eigenvalue, counted as zero
-                return f"reduced Hessian eigenvalue {self.min_eigenvalue:.1g}, zero to round-off"
-            return f"reduced Hessian eigenvalue {self.min_eigenvalue:.3g}"
+                return f"reduced Hessian eigenvalue {self.min_eigenvalue:.1g}, zero to round-off{dense}"
+            return f"reduced Hessian eigenvalue {self.min_eigenvalue:.3g}{dense}"
         coupled = (f"; {plural(self.n_coupled, 'zero pivot')} coupled to the earlier stages, each a negative "
                    "and a positive eigenvalue" if self.n_coupled else "")
         return f"Riccati pivot {self.min_pivot:.3g}, {plural(self.n_negative, 'negative eigenvalue')}{coupled}"
@@ -140,12 +147,30 @@ def lq_ocp_convexity(lqa: LQApproximation, N: int, scheme, *, eigenvalue: bool =
     rr = recursion_for(lqa.scaled(), N, s)  # inertia is invariant under the scaling's congruence
     n_var = (N + 1) * lqa.nx + N * lqa.nu
     ev = None
+    counts, how = (rr.n_negative, rr.n_zero, rr.dim), "Riccati pivots"
     if eigenvalue and n_var <= DENSE_LIMIT:
         red = dense_reduced_hessian(lqa, N, s)
         ev = float(np.linalg.eigvalsh(red).min()) if red.size else float("inf")
-    return Convexity(scheme=s, N=N, strictly_convex=rr.strictly_convex, convex=rr.n_negative == 0,
-                     n_negative=rr.n_negative, n_zero=rr.n_zero, dim=rr.dim, min_pivot=rr.min_pivot,
-                     min_eigenvalue=ev, feasible_everywhere=rr.feasible_everywhere, n_coupled=rr.n_coupled)
+        dense = _dense_inertia(lqa.scaled(), N, s, rr.tolerance)
+        if dense != counts:  # the recursion lost digits (K0 = -(DB)⁺DA with DB nearly rank-deficient)
+            counts, how = dense, "dense eigenvalues"
+    n_neg, n_zero, dim = counts
+    return Convexity(scheme=s, N=N, strictly_convex=n_neg == 0 and n_zero == 0, convex=n_neg == 0,
+                     n_negative=n_neg, n_zero=n_zero, dim=dim, min_pivot=rr.min_pivot,
+                     min_eigenvalue=ev, feasible_everywhere=rr.feasible_everywhere, n_coupled=rr.n_coupled,
+                     inertia=how)
+
+
+def _dense_inertia(lqs: LQApproximation, N: int, s: Scheme, tol: float) -> tuple:
+    """``(n_negative, n_zero, dim)`` of ``ZᵀHZ`` on the scaled data, with the recursion's zero tolerance.
+
+    An orthonormal null-space basis and a symmetric eigensolver are backward stable: the
+    eigenvalues are those of a matrix within round-off of the reduced Hessian, whatever the
+    conditioning of the dynamics, which the null-space recursion is not.
+    """
+    red = dense_reduced_hessian(lqs, N, s)
+    w = np.linalg.eigvalsh(red) if red.size else np.zeros(0)
+    return int((w < -tol).sum()), int((np.abs(w) <= tol).sum()), int(w.size)
 
 
 def equality_qp_data(lqa: LQApproximation, N: int, scheme) -> tuple:
@@ -203,7 +228,9 @@ def dense_reduced_hessian(lqa: LQApproximation, N: int, scheme) -> np.ndarray:
     """``ZᵀHZ`` with ``Z`` an orthonormal basis of ``ker E`` (dense; small problems only)."""
     from scipy.linalg import null_space
 
+    from .riccati.nullspace import rank_rtol
+
     H, E = equality_qp_data(lqa, N, scheme)
-    Z = null_space(E.toarray(), rcond=1e-10)
+    Z = null_space(E.toarray(), rcond=rank_rtol(lqa))
     red = Z.T @ H.toarray() @ Z
     return 0.5 * (red + red.T)

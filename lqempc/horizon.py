@@ -262,6 +262,9 @@ def phase1_nlp(prob: EconomicOCP, x_bar: np.ndarray, N: int, ipopt: dict, scales
     sx, su, sh = ((np.ones(nx), np.ones(nu), np.ones(nh)) if scales is None else
                   tuple(np.asarray(v, float) for v in scales))
     ub_ = np.zeros(nu) if u_bar is None else np.asarray(u_bar, float)
+    if prob.evaluation == "compose":
+        S = _phase1_stage_nlp(prob, np.asarray(x_bar, float), N, sx, su, sh, ub_).solver(f"mintime_{N}", ipopt)
+        return (S,) + _phase1_bounds(prob, np.asarray(x_bar, float), N, sx, su, ub_)
     Xs = ca.SX.sym("X", nx, N + 1)
     Us = ca.SX.sym("U", nu, N)
     t = ca.SX.sym("t")
@@ -277,6 +280,12 @@ def phase1_nlp(prob: EconomicOCP, x_bar: np.ndarray, N: int, ipopt: dict, scales
     w = ca.vertcat(ca.vec(Xs), ca.vec(Us), t)
     nlp = {"x": w, "p": xhat, "f": t, "g": ca.vertcat(*g)}
     S = ca.nlpsol(f"mintime_{N}", "ipopt", nlp, {"ipopt": ipopt, "print_time": False, "error_on_fail": False})
+    return (S,) + _phase1_bounds(prob, x_bar, N, sx, su, ub_)
+
+
+def _phase1_bounds(prob: EconomicOCP, x_bar, N: int, sx, su, ub_) -> tuple:
+    """``(lbx, ubx, lbg, ubg)`` of the phase-1 NLP in its scaled variables."""
+    nx, nh = prob.nx, prob.nh
     n_eq = nx * (N + 1)
     lbg = np.concatenate([np.zeros(n_eq), np.full(2 * nx + N * nh, -np.inf)])
     ubg = np.zeros(n_eq + 2 * nx + N * nh)
@@ -286,7 +295,39 @@ def phase1_nlp(prob: EconomicOCP, x_bar: np.ndarray, N: int, ipopt: dict, scales
         ul, uu = (prob.u_lb - ub_) / su, (prob.u_ub - ub_) / su
     lbx = np.concatenate([np.concatenate([-inf] + [xl] * N), np.tile(ul, N), [0.0]])
     ubx = np.concatenate([np.concatenate([inf] + [xu] * N), np.tile(uu, N), [np.inf]])
-    return S, lbx, ubx, lbg, ubg
+    return lbx, ubx, lbg, ubg
+
+
+def _phase1_stage_nlp(prob: EconomicOCP, x_bar, N: int, sx, su, sh, ub_):
+    """The phase-1 NLP of :func:`phase1_nlp` as a :class:`lqempc.stage_nlp.StageNLP` on the composed stages,
+    in the same scaled variables ``w̃ = (w - o) / d``, rows and order."""
+    import scipy.sparse as spm
+
+    from .stage_nlp import Block, StageNLP
+
+    nx, nu, nh = prob.nx, prob.nu, prob.nh
+    nX, nU = (N + 1) * nx, N * nu
+    n_w = nX + nU + 1
+    xi = lambda k: np.arange(k * nx, (k + 1) * nx)
+    ui = lambda k: nX + np.arange(k * nu, (k + 1) * nu)
+    it = n_w - 1
+    d = np.concatenate([np.tile(sx, N + 1), np.tile(su, N), [1.0]])
+    o = np.concatenate([np.tile(x_bar, N + 1), np.tile(ub_, N), [0.0]])
+    rng = np.arange(nx)
+    first = spm.csr_matrix((-1.0 / sx, (rng, xi(0))), shape=(nx, n_w))  # x̃̂ - (x_0 - x̄)/s
+    term = spm.csr_matrix((np.concatenate([1.0 / sx, -np.ones(nx), -1.0 / sx, -np.ones(nx)]),
+                           (np.concatenate([rng, rng, nx + rng, nx + rng]),
+                            np.concatenate([xi(N), np.full(nx, it), xi(N), np.full(nx, it)]))), shape=(2 * nx, n_w))
+    blocks = [Block("linear", A=first, Ap=spm.identity(nx, format="csr"), b=x_bar / sx),
+              Block("dynamics", points=tuple(range(N)), nxt=tuple(xi(k + 1) for k in range(N))),
+              Block("linear", A=term, b=np.concatenate([-x_bar / sx, x_bar / sx]))]
+    if nh:
+        blocks.append(Block("path", points=tuple(range(N))))
+    r = np.concatenate([np.ones(nx), np.tile(sx, N), np.ones(2 * nx), np.tile(sh, N) if nh else np.zeros(0)])
+    c = np.zeros(n_w)
+    c[it] = 1.0
+    return StageNLP(prob, n_w, nx, [(xi(k), ui(k)) for k in range(N)], blocks, [0.0] * N, c=c,
+                    scales=(d, r, 1.0, o))
 
 
 @keyword_only("steady_state")

@@ -42,6 +42,10 @@ class LQApproximation:
     scaling : Scaling or None
         The units-free coordinates of the verdicts (:mod:`lqempc.scaling`);
         ``None`` for data already scaled.
+    derivative_rtol : float
+        Relative accuracy of the derivatives (:attr:`EconomicOCP.derivative_rtol`: zero for exact
+        AD, the integrator's tolerance for an adaptive one); rank decisions (controllability, the
+        terminal constraint's propagation) do not count singular values below it.
 
     Storages and recursions computed for this data are found again through
     :mod:`lqempc.cache`, so every analysis of the same data reuses them.
@@ -77,6 +81,7 @@ class LQApproximation:
     name: str = "model"
     h_rows: int = 0
     scaling: Optional[Scaling] = field(default=None, repr=False, compare=False)
+    derivative_rtol: float = 0.0
 
     @property
     def nx(self) -> int:
@@ -245,7 +250,7 @@ def _linearize(prob: EconomicOCP, steady_state: SteadyState) -> LQApproximation:
         Q=H[:nx, :nx], S=H[:nx, nx:], R=H[nx:, nx:], q=grad[:nx], r=grad[nx:],
         g_bar=gb.reshape(-1), x_bar=steady_state.x.copy(), u_bar=steady_state.u.copy(),
         lam_bar=steady_state.lam.copy(), mu_bar=steady_state.mu.copy(), name=prob.name,
-        h_rows=prob.nh,
+        h_rows=prob.nh, derivative_rtol=prob.derivative_rtol,
     )
     return replace(lqa, scaling=scaling_of(prob, lqa))
 
@@ -280,7 +285,7 @@ def _scaled(lqa: LQApproximation) -> LQApproximation:
         C=lqa.C * sx[None, :] / r[:, None], D=lqa.D * su[None, :] / r[:, None],
         Q=W[:nx, :nx], S=W[:nx, nx:], R=W[nx:, nx:], q=w[:nx], r=w[nx:], g_bar=g_bar,
         x_bar=lqa.x_bar / sx, u_bar=lqa.u_bar / su, lam_bar=lqa.lam_bar * sx / c, mu_bar=lqa.mu_bar * r / c,
-        name=lqa.name, h_rows=lqa.h_rows, scaling=None)
+        name=lqa.name, h_rows=lqa.h_rows, scaling=None, derivative_rtol=lqa.derivative_rtol)
 
 
 def lq_model(lqa: LQApproximation) -> EconomicOCP:

@@ -52,6 +52,7 @@ class StudySettings:
     sobol: int = 48
     cl_states_i: int = 20
     periods: tuple = tuple(range(1, 21))
+    sized: str = ""
 
     @classmethod
     def make(cls, quick: bool = False, workers: int = 0, N: Optional[int] = None,
@@ -75,6 +76,39 @@ class StudySettings:
         if N is not None:
             s.N = int(N)
         return s
+
+    def sized_to(self, prob: EconomicOCP) -> "StudySettings":
+        """These settings, or fewer samples and horizons where each OCP solve is expensive.
+
+        A composed model (``evaluation="compose"``, a large sampled map) costs seconds per
+        nonlinear OCP solve, so the sampled sweeps, the closed loops and the periodic search are
+        thinned to a bounded count; the reduction is recorded in ``sized`` and named in the report.
+        Settings a user chose (``samples``, ``periods``) are kept.
+
+        Notes
+        -----
+        With ``n`` initial states, ``|N_ii| + |N_iii|`` horizons and ``T`` closed-loop steps, the
+        horizon study costs about ``n (|N_ii| + |N_iii|) T`` OCP solves (warm-started, a few
+        Newton steps each); the reduced settings keep that below a few hundred.
+        """
+        if getattr(prob, "evaluation", "expand") != "compose" or self.sized:
+            return self
+        from dataclasses import replace
+
+        thin = lambda Ns, k: tuple(Ns[:: max(1, -(-len(Ns) // k))])
+        new = replace(self, sobol=min(self.sobol, 4), cl_states_i=min(self.cl_states_i, 1),
+                      n_states=min(self.n_states, 1), N_ii=thin(self.N_ii, 4), N_iii=self.N_iii[:2],
+                      steps=min(self.steps, 40), tol_sweep=(), radii=min(self.radii, 4),
+                      N_max=min(self.N_max, 20))
+        if self.samples is None:
+            new = replace(new, samples=4)
+        if tuple(self.periods) == tuple(type(self)().periods) or tuple(self.periods) == tuple(range(1, 11)):
+            new = replace(new, periods=tuple(range(1, 5)))
+        what = ", ".join(f"{k} {getattr(self, k)!r} → {getattr(new, k)!r}" for k in
+                         ("samples", "sobol", "n_states", "cl_states_i", "N_ii", "N_iii", "steps", "radii",
+                          "N_max", "tol_sweep", "periods") if getattr(self, k) != getattr(new, k))
+        return replace(new, sized=(f"composed model ({prob.nx} states): each nonlinear OCP solve costs seconds, "
+                                   f"so the study is thinned ({what})"))
 
     def to_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -160,7 +194,7 @@ def run_study(prob: EconomicOCP, out: "str | Path", settings: Optional[StudySett
     """
     from .study import check_writable, study_lock
 
-    st = settings or StudySettings()
+    st = (settings or StudySettings()).sized_to(prob)
     out = Path(out)
     check_writable(out)
     with study_lock(out, f"a study of {prob.name}"):

@@ -68,8 +68,8 @@ class StageNLP:
         ``σ_k`` per point (0 where a point carries only path rows).
     c : ndarray
         The linear cost.
-    scales : (d, r, c), optional
-        Variable, row and cost scales.
+    scales : (d, r, c[, o]), optional
+        Variable, row and cost scales, and an offset: the solver's variables are ``w̃ = (w - o) / d``.
     """
 
     def __init__(self, prob, n_w: int, n_p: int, points: list, blocks: list, cost_weights, c=None, scales=None):
@@ -90,6 +90,7 @@ class StageNLP:
         self.rows, self.n_g = rows, start
         self.d, self.r, self.cs = (np.ones(n_w), np.ones(self.n_g), 1.0) if scales is None else (
             np.asarray(scales[0], float), np.asarray(scales[1], float), float(scales[2]))
+        self.o = np.asarray(scales[3], float) if scales is not None and len(scales) > 3 else np.zeros(n_w)
         self._jac_structure()
         self._hess_structure()
         self._last: Optional[_Eval] = None
@@ -141,7 +142,7 @@ class StageNLP:
         key = w.tobytes() + (b"" if not second else np.asarray(lam_g).tobytes() + np.asarray(lam_f).tobytes())
         if self._last is not None and self._last.key == key and (self._last.second or not second):
             return self._last.data
-        x = w * self.d
+        x = self.o + w * self.d
         X, U = x[self.XI], x[self.UI]
         if second:
             LAM, MUH, sig = self._stage_multipliers(np.asarray(lam_f, float).reshape(-1)[0] / self.cs,

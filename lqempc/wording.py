@@ -45,20 +45,30 @@ def num(v, digits: int = 3) -> str:
     return "0" if text in ("-0", "0") or float(text) == 0 else text
 
 
+#: a vector longer than this is shown by its largest entries (a report of an 82-state model stays readable)
+VEC_MAX = 12
+
+
 def vec(v, digits: int = 4) -> str:
-    """A vector as ``[a, b, …]`` with :func:`num` entries (real parts of a real-valued complex vector).
+    """A vector as ``[a, b, …]`` with :func:`num` entries (real parts of a real-valued complex vector);
+    beyond :data:`VEC_MAX` entries, its largest ones with their indices.
 
     Examples
     --------
     >>> vec([0.70710678, -0.0]), vec([[1.0, 2.0]])
     ('[0.7071, 0]', '[[1, 2]]')
+    >>> vec([0.0] * 20 + [3.0, -5.0])
+    '[22 entries; largest: x[21] = -5, x[20] = 3, x[0] = 0, x[1] = 0]'
     """
     import numpy as np
 
     a = np.real_if_close(np.asarray(v))
     if a.ndim > 1:
         return "[" + ", ".join(vec(r, digits) for r in a) + "]"
-    if np.iscomplexobj(a):
-        return "[" + ", ".join(f"{num(z.real, digits)}{'+' if z.imag >= 0 else '−'}{num(abs(z.imag), digits)}j"
-                               for z in a) + "]"
-    return "[" + ", ".join(num(x, digits) for x in a.ravel()) + "]"
+    one = (lambda z: f"{num(z.real, digits)}{'+' if z.imag >= 0 else '−'}{num(abs(z.imag), digits)}j") \
+        if np.iscomplexobj(a) else (lambda x: num(x, digits))
+    a = a.ravel()
+    if a.size > VEC_MAX:
+        top = np.argsort(-np.abs(a), kind="stable")[:4]
+        return f"[{a.size} entries; largest: " + ", ".join(f"x[{i}] = {one(a[i])}" for i in top) + "]"
+    return "[" + ", ".join(one(x) for x in a) + "]"

@@ -70,6 +70,7 @@ def test_verdict_matches_dense_reduced_hessian():
                 if e.size and np.min(np.abs(e)) < 1e-6:
                     continue  # too close to singular for a sign verdict
                 c = lq_ocp_convexity(lqa, N, s)
+                assert c.inertia == "Riccati pivots"  # the recursion itself agreed with the dense test
                 assert c.strictly_convex == bool(np.all(e > 0)), (trial, s, N, e)
                 assert c.n_negative == int((e < 0).sum())
                 if e.size:
@@ -262,5 +263,28 @@ def test_singular_random_inertia_matches_dense(coupled):
                     continue  # an eigenvalue too close to the tolerance for a count
                 cv = lq_ocp_convexity(lqa, N, s)
                 assert (cv.n_negative, cv.n_zero) == (neg, zero), (trial, s, N, e)
+                assert cv.inertia == "Riccati pivots"
                 checked += 1
     assert checked > 400
+
+
+def test_noisy_uncontrollable_mode_is_no_rank():
+    """An exactly uncontrollable mode seen through Jacobians accurate to 1e-6 (an adaptive integrator): B's
+    entry on that mode is 1e-9 instead of 0.  With ``derivative_rtol`` the recursion's rank decisions ignore
+    it and agree with the dense test on the exact model (without, a 1e-9 singular value is a rank: the
+    recursion's gains ~1/1e-9 lose digits, which the dense cross-check catches on small problems)."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(3)
+    for trial in range(10):
+        exact = random_lqa(rng, 3, 1, rng.uniform(-0.1, 0.3), uncontrollable=True)
+        B = exact.B.copy()
+        B[0] = 1e-9
+        noisy = replace(exact, B=B, derivative_rtol=1e-6)
+        for N in (2, 3, 5):
+            neg, zero, e = _dense_inertia(brute_force_reduced_hessian(exact, N, "i"))
+            if e.size and np.abs(e).min() < 1e-5:
+                continue
+            cv = lq_ocp_convexity(noisy, N, "i")
+            assert (cv.n_negative, cv.n_zero, cv.dim) == (neg, zero, e.size), (trial, N, e)
+            assert cv.inertia == "Riccati pivots"

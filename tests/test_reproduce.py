@@ -188,3 +188,22 @@ def test_analysis_scripts_smoke(script, tmp_path):
 def test_scheme_keys_accept_strings(cstr, cstr_ss):
     inv = lq.adjoint_invariance(cstr, 5, steady_state=cstr_ss)
     assert inv["iii"] is inv[lq.Scheme.LINEAR_PENALTY]
+
+
+def test_settings_are_sized_to_a_composed_model():
+    """A composed model (82 states) gets a thinned study, named in the settings; a small one is untouched,
+    and settings the user chose (samples, periods) are kept."""
+    from lqempc.reproduce import StudySettings
+
+    small = lq.models.cstr()
+    st = StudySettings.make(quick=True)
+    assert st.sized_to(small) is st
+    col = lq.models.distillation_column()
+    assert col.evaluation == "compose"
+    sized = st.sized_to(col)
+    assert sized.sized and "composed model (82 states)" in sized.sized
+    assert sized.sobol <= 4 and sized.n_states == 1 and sized.samples == 4 and sized.steps <= 40
+    assert set(sized.N_ii) <= set(st.N_ii) and len(sized.N_ii) <= 4 and sized.periods == (1, 2, 3, 4)
+    assert sized.sized_to(col) is sized  # once
+    mine = StudySettings.make(quick=True, samples=7, periods="1:6").sized_to(col)
+    assert mine.samples == 7 and mine.periods == tuple(range(1, 7))

@@ -95,7 +95,7 @@ def lq_vs_nl(rep, paper):
     rows = []
     for s, d in rep["lq_vs_nl"].items():
         if "not_computed" in d:
-            rows.append([f"({s})", f"not computed: {d['not_computed']}", "", "", "", ""])
+            rows.append([f"({s})", f"not computed: {d['not_computed']}", "", "", "", "", ""])
             continue
         o, oc = d["order"], d.get("outcomes", {})
         slope = lambda k: num(o[k], 3) if o.get(k) is not None and np.isfinite(o[k]) else oc.get(k, "—")
@@ -103,8 +103,8 @@ def lq_vs_nl(rep, paper):
         if d.get("outcome") == "exact" and d.get("max_error") is not None:
             out += f" (largest scaled error {num(d['max_error'], 2)})"
         lam = " (mod unobservable)" if d.get("mod_unobservable") else ""
-        rows.append([f"({s})", out, slope("x"), slope("u"), slope("lam") + lam, d["failures"]])
-    L += table(["scheme", "outcome", "order x", "order u", "order λ", "failed solves"], rows)
+        rows.append([f"({s})", out, slope("x"), slope("u"), slope("lam") + lam, d.get("solves", "—"), d["failures"]])
+    L += table(["scheme", "outcome", "order x", "order u", "order λ", "nonlinear solves", "failed solves"], rows)
     ex_i = rep["lq_vs_nl"].get("i", {}).get("excluded") or {}
     if ex_i.get("count"):
         L += ["", f"Scheme (i): {ex_i['reason']}; λ is compared modulo the unobservable subspace of (Aᵀ, Bᵀ)."]
@@ -160,5 +160,8 @@ def run(rep, paper):
     if w.get("warnings"):
         L += ["", f"{plural(w['warnings'], 'CasADi warning')} silenced in this process (rerun with `--verbose` "
                   "to see them)."]
+    sized = rep.get("settings", {}).get("sized")
+    if sized:
+        L += ["", f"Settings sized to the model: {sized}."]
     L += ["", f"Total {num(rep.get('timing', {}).get('total_s'))} s; settings and versions are in report.json.", ""]
     return L

@@ -170,13 +170,21 @@ class _Stage:
         return np.linalg.eigh(0.5 * (self.Hvv + self.Hvv.T))
 
 
+def rank_rtol(lqa: LQApproximation) -> float:
+    """The relative rank tolerance for ``lqa``: :data:`RANK_RTOL`, or ten times the accuracy of its
+    derivatives where that is larger (an adaptive integrator's Jacobians: a singular value at their
+    noise level is no rank)."""
+    return max(RANK_RTOL, 10.0 * float(getattr(lqa, "derivative_rtol", 0.0)))
+
+
 def _stage(lqa: LQApproximation, D: np.ndarray, P: np.ndarray, p: np.ndarray) -> _Stage:
     """The stage problem in ``(x, v)`` given the cost-to-go ``(P, p)`` valid on ``{D x⁺ = 0}``."""
     A, B, W, w, nx, nu = lqa.A, lqa.B, lqa.W, lqa.w, lqa.nx, lqa.nu
     if D.shape[0]:
-        U1, U2, V1, T, sv = _split_range(D @ B, RANK_RTOL)
+        rt = rank_rtol(lqa)
+        U1, U2, V1, T, sv = _split_range(D @ B, rt)
         K0 = -V1 @ ((U1.T @ D @ A) / sv[:, None])
-        D_next = _orthonormal_rows(U2.T @ D @ A, RANK_RTOL)
+        D_next = _orthonormal_rows(U2.T @ D @ A, rt)
         Ex = np.vstack([np.eye(nx), K0])
         Ev = np.vstack([np.zeros((nx, T.shape[1])), T])
         Ax, Bv = A + B @ K0, B @ T
@@ -277,8 +285,8 @@ def riccati_recursion(lqa: LQApproximation, N: int, scheme) -> RiccatiResult:
     gains = []
     for _ in range(N):
         if D_reach.shape[0]:
-            _, U2r, _, Tr, _ = _split_range(D_reach @ lqa.B, RANK_RTOL)
-            D_reach = _orthonormal_rows(U2r.T @ D_reach @ lqa.A, RANK_RTOL)
+            _, U2r, _, Tr, _ = _split_range(D_reach @ lqa.B, rank_rtol(lqa))
+            D_reach = _orthonormal_rows(U2r.T @ D_reach @ lqa.A, rank_rtol(lqa))
             dim += Tr.shape[1]
         else:
             dim += nu

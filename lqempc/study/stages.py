@@ -67,7 +67,7 @@ def _comparison_dict(c) -> dict:
             "outcomes": {k: c.outcomes[k] for k in ("x", "u", "lam", "kkt")},
             "active_set_changed": c.active_set_changed,
             "mod_unobservable": bool(c.unobservable_basis is not None and c.unobservable_basis.shape[1]),
-            "max_error": c.max_error if np.isfinite(c.max_error) else None, "N": c.N}
+            "max_error": c.max_error if np.isfinite(c.max_error) else None, "N": c.N, "solves": c.solves}
 
 
 def stage_lq_vs_nl(ctx: StudyContext) -> None:
