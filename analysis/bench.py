@@ -1,6 +1,6 @@
 """Benchmarks of lqempc (a script, not a test).
 
-    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|reproduce|scale|plants|peers|warm|all]
+    python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|reproduce|scale|plants|chain200|peers|warm|all]
                              [--repeats K]
                               [--rows TEXT]   (peers: only the rows whose label contains TEXT)
 
@@ -750,7 +750,7 @@ def bench_warm(repeats: int, steps: int = 40) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "models", "reproduce", "scale",
-                                                      "plants", "peers", "warm", "all"])
+                                                      "plants", "chain200", "peers", "warm", "all"])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--rows", default="", help="peers: only the rows whose label contains this text")
     args = ap.parse_args()
@@ -773,7 +773,9 @@ def main() -> None:
     if args.section in ("scale", "all"):
         bench_scale(args.repeats)
     if args.section in ("plants", "scale", "all"):
-        bench_plants(args.repeats)
+        bench_plants(args.repeats)  # ends with the 200-state chain
+    elif args.section == "chain200":
+        bench_chain200(args.repeats)
 
 
 if __name__ == "__main__":

@@ -7,9 +7,10 @@ Writes the table (Markdown) to DIR/zoo.md and, with --docs, to docs/zoo.md.
 
 import json
 import pathlib
+import warnings
 
 import lqempc as lq
-from lqempc.survey import RHO_II, RHO_III, survey, survey_markdown
+from lqempc.survey import RHO_II, RHO_III, ModelSurvey, survey, survey_markdown
 
 from _common import parser
 
@@ -41,13 +42,28 @@ EXTRA = {"lq_example": lq.models.lq_example, "indefinite_storage": lq.models.ind
          "active_indefinite": lq.models.active_indefinite, "bound_active": lq.models.bound_active}
 
 
+def merged(path, models, rows, names):
+    """The rows of ``path`` with those computed now in their place (new models appended), and the notes per
+    model's command-line name, in the page's order."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        key_of = {models[k]().name: k for k in models}  # a model's name -> its name here
+    new = dict(zip((r.name for r in rows), rows))
+    out = [new.pop(r["name"], None) or ModelSurvey(**r) for r in json.loads(path.read_text())]
+    out += list(new.values())
+    return out, {key_of.get(r.name, r.name): r.notes for r in out}
+
+
 def main():
     p = parser(__doc__)
     p.add_argument("--models", default=None, help="comma-separated names (default: every model)")
     p.add_argument("--docs", action="store_true", help="also write docs/zoo.md")
+    p.add_argument("--add", action="store_true",
+                   help="keep the other models' rows of DIR/zoo.json and replace or append those computed now")
     a = p.parse_args()
     models = {**{k: v for k, v in lq.models.ZOO.items()}, **EXTRA}
     models["cstr_chain"] = lambda: lq.models.cstr_chain(3)
+    models["distillation_column"] = lq.models.distillation_column  # 82 states, composed: sized (see its notes)
     names = a.models.split(",") if a.models else list(models)
     N = 5 if a.quick else 10
     rows, notes = [], {}
@@ -56,6 +72,8 @@ def main():
         rows.append(row)
         notes[name] = row.notes
         print(f"{name}: {row.time_s:.1f} s", flush=True)
+    if a.add and (pathlib.Path(a.out) / "zoo.json").exists():
+        rows, notes = merged(pathlib.Path(a.out) / "zoo.json", models, rows, names)
     n = 2 if a.quick else 4
     text = HEAD.format(quick=" --quick" if a.quick else "", mode="quick settings" if a.quick else "full settings",
                        N=N, n=n, rii=RHO_II, riii=RHO_III, Nmax=8 if a.quick else 12,

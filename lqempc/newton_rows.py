@@ -66,7 +66,7 @@ def reduce_rows(Jt: np.ndarray, Ht: np.ndarray, F: np.ndarray, m: int, rtol: flo
         pinv[cols, np.arange(p)] = 1.0 / signs
         T, U2 = np.eye(nu)[:, ~fixed], np.zeros((p, 0))
     else:
-        U, sv, Vt = np.linalg.svd(Fu, full_matrices=True)
+        U, sv, Vt = _full_svd(Fu)
         r = int(np.sum(sv > rtol * max(1.0, float(sv.max(initial=0.0)))))
         pinv = Vt[:r].T @ (U[:, :r].T / sv[:r, None])  # F_u⁺ (nu × rows)
         T, U2 = Vt[r:].T, U[:, r:]  # nu × (nu - r); rows × (rows - r)
@@ -75,7 +75,26 @@ def reduce_rows(Jt: np.ndarray, Ht: np.ndarray, F: np.ndarray, m: int, rtol: flo
     Phi[:m, :m] = np.eye(m)
     Phi[m:, :m] = K0
     Phi[m:, m:] = T
-    return Jt @ Phi, Phi.T @ Ht @ Phi, K0, T, pinv, U2, U2.T @ Fx
+    C = U2.T @ Fx
+    if C.shape[0] > C.shape[1]:  # more rows carried than (x̂, 1) has columns: keep their row space
+        Uc, svc, _ = np.linalg.svd(C, full_matrices=False)
+        q = int(np.sum(svc > rtol * max(1.0, float(svc.max(initial=0.0)))))
+        U2, C = U2 @ Uc[:, :q], Uc[:, :q].T @ C
+    return Jt @ Phi, Phi.T @ Ht @ Phi, K0, T, pinv, U2, C
+
+
+def _full_svd(Fu: np.ndarray) -> tuple:
+    """``numpy.linalg.svd(Fu, full_matrices=True)`` for a tall ``F_u`` (rows ≫ inputs) through a complete QR
+    first: ``F_u = Q [R; 0]``, the SVD of the small ``R``, and ``Q``'s trailing columns as the rest of the left
+    basis.  The same factors (up to the basis chosen in the left null space), in O(p² nu) instead of O(p³) for p
+    rows: a large model's working set carries hundreds of state rows onto one or two inputs."""
+    p, nu = Fu.shape
+    if p <= 4 * nu:
+        return np.linalg.svd(Fu, full_matrices=True)
+    Q, R = np.linalg.qr(Fu, mode="complete")
+    Ur, sv, Vt = np.linalg.svd(R[:nu], full_matrices=True)
+    U = np.hstack([Q[:, :nu] @ Ur, Q[:, nu:]])
+    return U, sv, Vt
 
 
 def _selection(Fu: np.ndarray):

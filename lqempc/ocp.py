@@ -154,6 +154,8 @@ class OCPSolver:
         self.recall = SolutionRecall(prob, self.options.recall)
         self._previous: Optional[OCPSolution] = None  # the last successful solution of this solver
         self._unshifted_first = False  # Newton–Riccati starts from the unshifted previous solution first
+        self.newton_backoff = NewtonBackoff()  # Newton–Riccati's warm starts
+        self.polish_backoff = NewtonBackoff()  # its polish of the fallback's solution
 
     @property
     def method(self) -> str:
@@ -187,15 +189,24 @@ class OCPSolver:
             self.recall.clear()  # a cold solve starts a new loop: it must not depend on earlier ones
             previous = self._previous = None
             self._unshifted_first = False
-        elif isinstance(warm_start, OCPSolution):
-            warm_start = self.recall.revisited(x0) or warm_start  # the same x̂ seen before: its solution
+            self.newton_backoff.reset()
+            self.polish_backoff.reset()
+        recalled = self.recall.revisited(x0) if isinstance(warm_start, OCPSolution) else None
+        warm_start = recalled or warm_start  # the same x̂ seen before: its solution
         guess = guess_from(self.nlp, x0, warm_start)
         attempts, last, total = [], None, 0.0
+        skip_newton = self.newton_backoff.skip()
+        skip_newton = "" if recalled is not None else skip_newton  # a recalled start is certified at once
+        t_newton = 0.0  # time Newton–Riccati spent declining in this solve
         for backend in self.backends:
             if not backend.usable:
                 attempts.append(Attempt(backend.name, Status.DECLINED,
                                         f"failed {getattr(backend, 'failures', 0)} times in a row"))
                 continue
+            if skip_newton and isinstance(backend, NewtonBackend):
+                attempts.append(Attempt(backend.name, Status.DECLINED, skip_newton))
+                continue
+            t_before = total
             two = isinstance(backend, NewtonBackend) and _shifted_from(warm_start, previous)
             starts = [(guess, ""), (guess_from(self.nlp, x0, previous), "from the previous solution, unshifted: ")] \
                 if two else [(guess, "")]
@@ -223,12 +234,20 @@ class OCPSolver:
             total += att.time
             if _ok(sol):
                 if not isinstance(backend, NewtonBackend):
-                    sol, dt = polish(self.backends, self.layout, x0, sol)
-                    total += dt
+                    skip_polish = self.polish_backoff.skip()
+                    if not skip_polish:
+                        sol, dt = polish(self.backends, self.layout, x0, sol)
+                        total += dt
+                        self.polish_backoff.record("polished by" in sol.message, 2.0 * dt, att.time,
+                                                   warm_start is not None)
+                self.newton_backoff.record(isinstance(backend, NewtonBackend), t_newton,
+                                           att.time, warm_start is not None)
                 self.recall.add(x0, sol)
                 self._previous = sol
                 return finished(sol, self.notes, attempts, total)
             attempts.append(att)
+            if isinstance(backend, NewtonBackend):
+                t_newton += total - t_before
             last = sol if sol is not None else last
         return failed(self.nlp, guess, last, self.notes, attempts, total, raise_on_failure)
 
@@ -238,6 +257,40 @@ class OCPSolver:
             return backend.solve(x0, guess)
         except Exception as exc:  # a fast path may decline, never crash: the next one takes over
             return None, Attempt(backend.name, Status.FAILED, f"{type(exc).__name__}: {exc}".splitlines()[0])
+
+
+class NewtonBackoff:
+    """Newton–Riccati not tried for a few warm solves after it declined and cost more than the solver that
+    then solved (exponential back-off: 1, 2, 4, 8 solves), so that a fast path that keeps declining on a
+    large model (a working set its inputs cannot hold) does not cost every closed-loop step several times
+    the fallback; a success or a cold solve resets it.  Where declining is cheap (small models) nothing
+    changes: Newton–Riccati is tried on every solve.  A start recalled from a state met before is always
+    tried (it is certified at once), and the polish of a fallback's solution has a back-off of its own,
+    engaged where a failed polish costs more than half the solve: an unpolished solution is the
+    fallback's own, accurate to its tolerance."""
+
+    MAX = 8
+
+    def __init__(self):
+        self.reset()
+
+    def reset(self) -> None:
+        self.backoff, self.left = 0, 0
+
+    def skip(self) -> str:
+        """The reason to skip Newton–Riccati in this solve, or ``""``."""
+        if self.left <= 0:
+            return ""
+        self.left -= 1
+        return (f"not tried: it declined in a recent solve and cost more than the solver that then solved "
+                f"(tried again in {self.left + 1} solve{'s' if self.left else ''})")
+
+    def record(self, newton_solved: bool, t_newton: float, t_solver: float, warm: bool) -> None:
+        if newton_solved:
+            self.reset()
+        elif warm and t_newton > t_solver:
+            self.backoff = min(self.MAX, max(1, 2 * self.backoff))
+            self.left = self.backoff
 
 
 def _ok(sol: Optional[OCPSolution]) -> bool:

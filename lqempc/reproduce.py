@@ -52,6 +52,7 @@ class StudySettings:
     sobol: int = 48
     cl_states_i: int = 20
     periods: tuple = tuple(range(1, 21))
+    turnpike_N: tuple = (10, 20, 40, 80)
     sized: str = ""
 
     @classmethod
@@ -99,14 +100,14 @@ class StudySettings:
         new = replace(self, sobol=min(self.sobol, 4), cl_states_i=min(self.cl_states_i, 1),
                       n_states=min(self.n_states, 1), N_ii=thin(self.N_ii, 4), N_iii=self.N_iii[:2],
                       steps=min(self.steps, 40), tol_sweep=(), radii=min(self.radii, 4),
-                      N_max=min(self.N_max, 20))
+                      N_max=min(self.N_max, 20), turnpike_N=tuple(n for n in self.turnpike_N if n <= 20))
         if self.samples is None:
             new = replace(new, samples=4)
         if tuple(self.periods) == tuple(type(self)().periods) or tuple(self.periods) == tuple(range(1, 11)):
             new = replace(new, periods=tuple(range(1, 5)))
         what = ", ".join(f"{k} {getattr(self, k)!r} → {getattr(new, k)!r}" for k in
                          ("samples", "sobol", "n_states", "cl_states_i", "N_ii", "N_iii", "steps", "radii",
-                          "N_max", "tol_sweep", "periods") if getattr(self, k) != getattr(new, k))
+                          "N_max", "tol_sweep", "periods", "turnpike_N") if getattr(self, k) != getattr(new, k))
         return replace(new, sized=(f"composed model ({prob.nx} states): each nonlinear OCP solve costs seconds, "
                                    f"so the study is thinned ({what})"))
 
@@ -114,6 +115,7 @@ class StudySettings:
         d = dict(self.__dict__)
         d["N_ii"], d["N_iii"], d["tol_sweep"] = list(self.N_ii), list(self.N_iii), list(self.tol_sweep)
         d["periods"] = list(self.periods)
+        d["turnpike_N"] = list(self.turnpike_N)
         return d
 
 

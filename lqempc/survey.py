@@ -165,10 +165,14 @@ def _horizons(prob, ss, quick: bool, n: int, seed: int, notes: dict) -> dict:
     from .study.table1 import minimal_horizon_of, relative_deviations
     from .sweep import stabilizing_horizon
 
-    X0 = box_states(prob, ss, n, seed)
-    lo, hi, _ = state_box(prob, ss.x)
     Ns = (1, 2, 3, 5, 8) if quick else tuple(range(1, 13))
     base = 80 if quick else 300
+    if prob.evaluation == "compose":  # seconds per OCP solve: a bounded count, said in the notes
+        n, Ns, base = 1, (1, 3, 8), 20
+        notes["sized"] = (f"composed model ({prob.nx} states): 1 initial state, N in {Ns}, closed loops of at "
+                          f"most {2 * base} steps")
+    X0 = box_states(prob, ss, n, seed)
+    lo, hi, _ = state_box(prob, ss.x)
     steps, _ = closed_loop_steps(linearize(prob, ss), RHO_III, base)
     out, cells = {}, {}
     reach = _part(notes, "i", lambda: _reach_times(prob, ss, X0, max(Ns), lo, hi, seed))

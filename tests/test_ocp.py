@@ -331,3 +331,55 @@ def test_an_ipopt_failure_is_decided_by_a_second_run(model, scheme, x0, first, s
     if model == dict(integrated_cost=False):
         own = _own_ocp_cost(prob, x0, 10)  # its bounds relaxed by 1e-8 (Ipopt's default): it may gain ~1e-8
         assert sol.cost <= own + 1e-6 * abs(own)
+
+
+def test_newton_backoff_counts_and_resets():
+    """1, 2, 4, 8 solves skipped after costly declines; a success or a cold solve resets; a cheap decline
+    (cheaper than the solver that then solved) skips nothing."""
+    from lqempc.ocp import NewtonBackoff
+
+    b = NewtonBackoff()
+    skipped = []
+    for _ in range(4):
+        b.record(False, 1.0, 0.1, True)
+        n = 0
+        while b.skip():
+            n += 1
+        skipped.append(n)
+    assert skipped == [1, 2, 4, 8]
+    b.record(True, 0.0, 0.0, True)
+    assert not b.skip()
+    b.record(False, 0.05, 0.1, True)  # cheap decline
+    assert not b.skip()
+    b.record(False, 1.0, 0.1, False)  # a cold solve's decline
+    assert not b.skip()
+
+
+def test_a_costly_declining_newton_is_skipped_and_the_results_stay(monkeypatch):
+    """Newton–Riccati made to decline slowly: the warm solves after it skip it (said in their attempts) and
+    give the same closed loop as Ipopt alone."""
+    import time as _time
+
+    from lqempc.backends import NewtonBackend
+    from lqempc.solution import Attempt
+    from lqempc.status import Status
+
+    prob = lq.models.cstr()
+    ss = lq.solve_steady_state(prob)
+
+    def slow_decline(self, x0, guess):
+        _time.sleep(0.05)
+        return None, Attempt(self.name, Status.DECLINED, "made to decline", 0.05)
+
+    monkeypatch.setattr(NewtonBackend, "solve", slow_decline)
+    solver = lq.OCPSolver(prob, 8, "iii", steady_state=ss, options=lq.OCPOptions(recall=0))
+    ref = lq.OCPSolver(prob, 8, "iii", steady_state=ss, method="ipopt")
+    x, guess, gr, skipped = np.array([0.3, 0.6]), None, None, 0
+    for _ in range(6):
+        a, b = solver.solve(x, warm_start=guess), ref.solve(x, warm_start=gr)
+        assert a.success and b.success
+        np.testing.assert_allclose(a.u, b.u, atol=1e-6)
+        skipped += any("not tried" in t.reason for t in a.attempts)
+        guess, gr = lq.shift_solution(a), lq.shift_solution(b)
+        x = np.asarray(prob.f(x, a.u[0]), float).ravel()
+    assert skipped >= 2

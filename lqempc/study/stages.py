@@ -90,7 +90,7 @@ def stage_invariance(ctx: StudyContext) -> None:
                              for s, r in inv.items()}
     lo, hi = prob.finite_box()
     x_est = np.where(np.isfinite(lo[:prob.nx]), ss.x + 0.2 * (lo[:prob.nx] - ss.x), ss.x + 0.5)
-    est = estimate_multiplier(prob, np.clip(x_est, prob.x_lb, prob.x_ub), (10, 20, 40, 80), steady_state=ss)
+    est = estimate_multiplier(prob, np.clip(x_est, prob.x_lb, prob.x_ub), tuple(st.turnpike_N), steady_state=ss)
     ctx.rep["lambda_from_turnpike"] = est.to_dict()
 
 
