@@ -161,6 +161,14 @@ def reachable_states(prob: EconomicOCP, n: int, N: int, *, steady_state: Optiona
     hi = np.asarray(bhi[:prob.nx] if ub is None else ub, float)
     P = sobol_states(prob, int(n), seed=seed, lb=lo, ub=hi)
     P = np.clip(ss.x + ((P - ss.x) / s) @ Z @ Z.T * s, lo, hi)
+    if prob.evaluation == "compose":
+        # the projection NLP is written in SX over the whole horizon, which a composed model exists to avoid
+        # (82 states: minutes to build): its points stay on the linear reachable subspace, and the min-time
+        # problems decide which of them reach x̄
+        note = (f"x̄ + the {Z.shape[1]}-dimensional reachable subspace, {len(P)} points on it (a composed model: "
+                f"not projected onto the {N}-step reachable set of the nonlinear model)")
+        return ReachableSample(states=P.reshape(-1, prob.nx), sampled=len(P), subspace_dim=Z.shape[1], N=N,
+                               moved=np.zeros(len(P)), note=note)
     S, lbx, ubx, lbg, ubg = cached(prob, make_key("ReachProjection", N=N, steady_state=ss, extra=(lo, hi, tol)),
                                    lambda: _projection_nlp(prob, ss, N, lo, hi, s, tol), "ReachProjection")
     kept, moved = [], []

@@ -100,9 +100,9 @@ class StudySettings:
         new = replace(self, sobol=min(self.sobol, 4), cl_states_i=min(self.cl_states_i, 1),
                       n_states=min(self.n_states, 1), N_ii=thin(self.N_ii, 4), N_iii=self.N_iii[:2],
                       steps=min(self.steps, 40), tol_sweep=(), radii=min(self.radii, 4),
-                      N_max=min(self.N_max, 20), turnpike_N=tuple(n for n in self.turnpike_N if n <= 20))
+                      N_max=min(self.N_max, 10), turnpike_N=tuple(n for n in self.turnpike_N if n <= 20))
         if self.samples is None:
-            new = replace(new, samples=4)
+            new = replace(new, samples=2)
         if tuple(self.periods) == tuple(type(self)().periods) or tuple(self.periods) == tuple(range(1, 11)):
             new = replace(new, periods=tuple(range(1, 5)))
         what = ", ".join(f"{k} {getattr(self, k)!r} → {getattr(new, k)!r}" for k in

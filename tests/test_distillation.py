@@ -154,3 +154,19 @@ def test_the_lq_data_match_finite_differences(column):
     free = np.ones(84, bool)
     free[NT - 1] = False  # x_D on its bound
     assert np.abs(g0[free]).max() < 1e-6
+
+
+def test_reachable_states_of_a_composed_model_stay_on_the_linear_subspace(column):
+    """No SX projection NLP over the horizon for a composed model: the points lie on x̄ + span(Z) (scaled),
+    inside the box, and the note says they were not projected."""
+    prob, ss = column
+    rs = lq.reachable_states(prob, 3, 4, steady_state=ss)
+    assert "not projected" in rs.note and rs.states.shape == (3, prob.nx)
+    lqa = lq.linearize(prob, ss)
+    Z = lq.reachable_basis(prob, lqa, 4)
+    assert np.all(rs.states >= prob.x_lb - 1e-12) and np.all(rs.states <= prob.x_ub + 1e-12)
+    if Z.shape[1] < prob.nx:
+        d = (rs.states - ss.x) / lqa.scaling.x
+        inside = np.all((rs.states > prob.x_lb + 1e-9) & (rs.states < prob.x_ub - 1e-9), axis=1)
+        off = d[inside] - d[inside] @ Z @ Z.T
+        assert off.size == 0 or np.abs(off).max() < 1e-8

@@ -202,7 +202,7 @@ def test_settings_are_sized_to_a_composed_model():
     assert col.evaluation == "compose"
     sized = st.sized_to(col)
     assert sized.sized and "composed model (82 states)" in sized.sized
-    assert sized.sobol <= 4 and sized.n_states == 1 and sized.samples == 4 and sized.steps <= 40
+    assert sized.sobol <= 4 and sized.n_states == 1 and sized.samples == 2 and sized.steps <= 40
     assert set(sized.N_ii) <= set(st.N_ii) and len(sized.N_ii) <= 4 and sized.periods == (1, 2, 3, 4)
     assert sized.sized_to(col) is sized  # once
     mine = StudySettings.make(quick=True, samples=7, periods="1:6").sized_to(col)
