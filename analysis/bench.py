@@ -428,17 +428,7 @@ class _StagewisePeer:
 
     def step(self, x):
         """One warm-started solve from x (the guess: the last solution shifted one stage)."""
-        nx, nu, N = self.prob.nx, self.prob.nu, self.N
-        lbx, ubx = self.lbx.copy(), self.ubx.copy()
-        lbx[:nx] = ubx[:nx] = x
-        t0 = time.perf_counter()
-        r = self.S(x0=np.clip(self.w, lbx, ubx), lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
-        dt = time.perf_counter() - t0
-        z = np.asarray(r["x"]).ravel()
-        blk = nx + nu
-        # shifted one stage: (x_1, u_1, …, x_{N-1}, u_{N-1}), then (x_N, u_{N-1}) and x_N again
-        self.w = np.concatenate([z[blk:N * blk], z[-nx:], z[(N - 1) * blk + nx:N * blk], z[-nx:]])
-        return z[nx:nx + nu].copy(), float(r["f"]), dt, bool(self.S.stats()["success"])
+        return _shifted_solve(self, x, self.lbg, self.ubg)[:4]
 
 
 def _peer_rows():
@@ -457,6 +447,23 @@ def _stagewise_bounds(peer, prob, N: int, ss) -> None:
     peer.ubx = np.concatenate([np.concatenate([prob.x_ub, prob.u_ub])] * N + [prob.x_ub])
     peer.prob, peer.N = prob, N
     peer.w = np.concatenate([np.concatenate([ss.x, ss.u])] * N + [ss.x])
+
+
+def _shifted_solve(peer, x, lbg, ubg) -> tuple:
+    """A stage-wise peer's solve from ``x``, warm-started from its last solution shifted one stage:
+    ``(u_0, cost, seconds, success, iterations)``."""
+    nx, nu, N = peer.prob.nx, peer.prob.nu, peer.N
+    lbx, ubx = peer.lbx.copy(), peer.ubx.copy()
+    lbx[:nx] = ubx[:nx] = x
+    t0 = time.perf_counter()
+    r = peer.S(x0=np.clip(peer.w, lbx, ubx), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    dt = time.perf_counter() - t0
+    z = np.asarray(r["x"]).ravel()
+    blk = nx + nu
+    # shifted one stage: (x_1, u_1, …, x_{N-1}, u_{N-1}), then (x_N, u_{N-1}) and x_N again
+    peer.w = np.concatenate([z[blk:N * blk], z[-nx:], z[(N - 1) * blk + nx:N * blk], z[-nx:]])
+    st = peer.S.stats()
+    return z[nx:nx + nu].copy(), float(r["f"]), dt, bool(st["success"]), int(st.get("iter_count", 0))
 
 
 def _lqempc_solver(prob, N, ss, recall: bool):
@@ -557,17 +564,7 @@ class _PlantPeer:
         _stagewise_bounds(self, prob, N, ss)
 
     def step(self, x):
-        nx, nu, N = self.prob.nx, self.prob.nu, self.N
-        lbx, ubx = self.lbx.copy(), self.ubx.copy()
-        lbx[:nx] = ubx[:nx] = x
-        t0 = time.perf_counter()
-        r = self.S(x0=np.clip(self.w, lbx, ubx), lbx=lbx, ubx=ubx, lbg=0, ubg=0)
-        dt = time.perf_counter() - t0
-        z = np.asarray(r["x"]).ravel()
-        blk = nx + nu
-        self.w = np.concatenate([z[blk:N * blk], z[-nx:], z[(N - 1) * blk + nx:N * blk], z[-nx:]])
-        return z[nx:nx + nu].copy(), float(r["f"]), dt, bool(self.S.stats()["success"]), \
-            int(self.S.stats().get("iter_count", 0))
+        return _shifted_solve(self, x, 0.0, 0.0)
 
 
 def _plain_sop(prob, guess):

@@ -233,13 +233,11 @@ class OCPSolver:
                 self.cold_retry.record_fallback(backend, att, _ok(sol))
             total += att.time
             if _ok(sol):
-                if not isinstance(backend, NewtonBackend):
-                    skip_polish = self.polish_backoff.skip()
-                    if not skip_polish:
-                        sol, dt = polish(self.backends, self.layout, x0, sol)
-                        total += dt
-                        self.polish_backoff.record("polished by" in sol.message, 2.0 * dt, att.time,
-                                                   warm_start is not None)
+                if not isinstance(backend, NewtonBackend) and not self.polish_backoff.skip():
+                    polished, dt = polish(self.backends, self.layout, x0, sol)
+                    total += dt
+                    self.polish_backoff.record(polished is not sol, 2.0 * dt, att.time, warm_start is not None)
+                    sol = polished
                 self.newton_backoff.record(isinstance(backend, NewtonBackend), t_newton,
                                            att.time, warm_start is not None)
                 self.recall.add(x0, sol)
