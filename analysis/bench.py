@@ -2,21 +2,31 @@
 
     python analysis/bench.py [--section ocp|lq|closed-loop|sweep|models|reproduce|scale|plants|chain200|peers|warm|all]
                              [--repeats K]
-                              [--rows TEXT]   (peers: only the rows whose label contains TEXT)
+                             [--rows TEXT]   (peers: only the rows whose label contains TEXT)
+                             [--docs]        (also write each section to docs/performance/SECTION.md)
 
-Every ratio is measured side by side in one run; medians over ``--repeats``.
+Every ratio is measured side by side in one run; medians over ``--repeats``. With ``--docs`` each section's
+output, headed by its docstring, the command, the date and the machine, becomes a file of the docs'
+Performance page (never edited by hand).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
+import pathlib
 import statistics
+import sys
 import time
 
 import numpy as np
 
 import lqempc as lq
-from lqempc.qp import LQOCPSolver
+from lqempc.core.machine import stamp
+from lqempc.lq.qp.solver import LQOCPSolver
+
+PERFORMANCE = pathlib.Path(__file__).resolve().parent.parent / "docs" / "performance"
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -66,7 +76,7 @@ def _warm_step_time(solver, xs) -> float:
 
 def bench_ocp(repeats: int) -> None:
     """SOP values, Euler–Lagrange residuals and nonlinear OCP solve times (median)."""
-    from lqempc.euler_lagrange import euler_lagrange_residuals, max_residual
+    from lqempc.lq.euler_lagrange import euler_lagrange_residuals, max_residual
 
     prob = lq.models.cstr()
     ss = lq.solve_steady_state(prob)
@@ -158,7 +168,7 @@ def _vdv_integrator_model():
 def bench_models(repeats: int) -> None:
     """Each pipeline stage on the van de Vusse reactor: (a) from_ode, (b) a CasADi integrator
     object, (c) the first and (d) a second plain call on the same model (cache)."""
-    from lqempc.cache import clear_cache
+    from lqempc.core.cache import clear_cache
 
     stages = {
         "steady state": lambda p: lq.solve_steady_state(p),
@@ -234,8 +244,8 @@ def _timed(fn):
 
 def bench_scale(repeats: int) -> None:
     """The reactor chain (``models.cstr_chain``): how costs grow with nx and N, beside plain CasADi/Ipopt."""
-    from lqempc.dissipativity import quadratic_storage
-    from lqempc.qp import lq_feedback
+    from lqempc.lq.dissipativity import quadratic_storage
+    from lqempc.lq.qp.solver import lq_feedback
 
     print("\nStorage certificate (margin of local strict dissipativity), reactor chain, one input")
     print(f"{'nx':>4} {'Riccati [s]':>12} {'SDP [s]':>9} {'margin (Riccati)':>17} {'margin (SDP)':>13}")
@@ -397,7 +407,7 @@ class _StagewisePeer:
     """Scheme (iii) as a user would write it for a structure-exploiting solver: SX, stage-wise order
     (x_0, u_0, x_1, …, x_N), gap-closing constraints x_{k+1} - f(x_k, u_k) after each stage, path
     constraints h after them, x_0 fixed by its bounds.  The same NLP for Ipopt and for FATROP.  Written here,
-    not taken from ``lqempc.fatrop.stagewise_nlp``, so that the peers share no code with what they measure."""
+    not taken from ``lqempc.ocp.fatrop.stagewise_nlp``, so that the peers share no code with what they measure."""
 
     def __init__(self, prob, N, ss, solver: str):
         import casadi as ca
@@ -608,7 +618,7 @@ def bench_plants(repeats: int, N: int = 20, steps: int = 8) -> None:
     guess = nominal_guess(prob)
     print("\nSkogestad's column A: 82 states, 2 inputs, RK4 with 15 substeps a minute, x_D >= 0.99 active;"
           f" N = {N}, scheme (iii)")
-    from lqempc.evaluation import stages_of
+    from lqempc.model.evaluation import stages_of
 
     t0 = time.perf_counter()
     stages_of(prob)
@@ -623,7 +633,7 @@ def bench_plants(repeats: int, N: int = 20, steps: int = 8) -> None:
     t0 = time.perf_counter()
     lqa = lq.linearize(prob, ss)
     t_lin = time.perf_counter() - t0
-    print(f"  compiled right-hand side loaded or built in {t_cc:.2f} s (cached on disk: lqempc.compiled)")
+    print(f"  compiled right-hand side loaded or built in {t_cc:.2f} s (cached on disk: lqempc.core.compiled)")
     print(f"  steady-state problem: plain Ipopt {t_peer:.2f} s, lqempc {t_sop:.2f} s from the same start "
           f"({t_sop / t_peer:.2f}x), {t_auto:.2f} s with its own starts ({ss_auto.message.split('; ')[1]}); "
           f"|Δu| = {np.abs(ss.u - z_peer[prob.nx:]).max():.1e}, Δcost = {abs(ss.cost - c_peer):.1e}")
@@ -744,35 +754,57 @@ def bench_warm(repeats: int, steps: int = 40) -> None:
               f"{med['shift'] / med['previous']:>6.2f} {du:>9.1e}", flush=True)
 
 
+class _Tee(io.TextIOBase):
+    """stdout and a buffer at once: the section prints as it runs and its page gets the same text."""
+
+    def __init__(self, out):
+        self.out, self.buf = out, io.StringIO()
+
+    def write(self, text):
+        self.out.write(text)
+        self.buf.write(text)
+        return len(text)
+
+    def flush(self):
+        self.out.flush()
+
+
+def _run_section(name: str, fn, docs: bool, argv: str, *args, **kwargs) -> None:
+    """Run one section; with ``docs``, write its output to docs/performance/<name>.md (headed by the function's
+    docstring, the command and the machine)."""
+    if not docs:
+        fn(*args, **kwargs)
+        return
+    tee = _Tee(sys.stdout)
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(tee):
+        fn(*args, **kwargs)
+    doc = " ".join((fn.__doc__ or "").split())
+    PERFORMANCE.mkdir(parents=True, exist_ok=True)
+    text = (f"## `{name}`\n\n{doc}\n\n{stamp(f'python analysis/bench.py --section {name}{argv}')} "
+            f"The section took {time.perf_counter() - t0:.0f} s.\n\n```text\n{tee.buf.getvalue().rstrip()}\n```\n")
+    (PERFORMANCE / f"{name}.md").write_text(text)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--section", default="all", choices=["ocp", "lq", "closed-loop", "sweep", "models", "reproduce", "scale",
                                                       "plants", "chain200", "peers", "warm", "all"])
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--rows", default="", help="peers: only the rows whose label contains this text")
+    ap.add_argument("--docs", action="store_true", help="also write each section to docs/performance/SECTION.md")
     args = ap.parse_args()
-    if args.section in ("ocp", "all"):
-        bench_ocp(args.repeats)
-    if args.section in ("lq", "all"):
-        bench_lq(args.repeats)
-    if args.section in ("closed-loop", "all"):
-        bench_closed_loop(args.repeats)
-    if args.section in ("sweep", "all"):
-        bench_sweep(args.repeats)
-    if args.section in ("models", "all"):
-        bench_models(args.repeats)
-    if args.section in ("reproduce", "all"):
-        bench_reproduce(args.repeats)
-    if args.section in ("warm", "all"):
-        bench_warm(args.repeats)
-    if args.section in ("peers", "all"):
-        bench_peers(args.repeats, rows=args.rows)
-    if args.section in ("scale", "all"):
-        bench_scale(args.repeats)
+    argv = f" --repeats {args.repeats}" + (f" --rows {args.rows!r}" if args.rows else "")
+    sections = [("ocp", bench_ocp, {}), ("lq", bench_lq, {}), ("closed-loop", bench_closed_loop, {}),
+                ("sweep", bench_sweep, {}), ("models", bench_models, {}), ("reproduce", bench_reproduce, {}),
+                ("warm", bench_warm, {}), ("peers", bench_peers, {"rows": args.rows}), ("scale", bench_scale, {})]
+    for name, fn, kw in sections:
+        if args.section in (name, "all"):
+            _run_section(name, fn, args.docs, argv, args.repeats, **kw)
     if args.section in ("plants", "scale", "all"):
-        bench_plants(args.repeats)  # ends with the 200-state chain
+        _run_section("plants", bench_plants, args.docs, argv, args.repeats)  # ends with the 200-state chain
     elif args.section == "chain200":
-        bench_chain200(args.repeats)
+        _run_section("chain200", bench_chain200, args.docs, argv, args.repeats)
 
 
 if __name__ == "__main__":

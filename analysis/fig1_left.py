@@ -6,7 +6,7 @@
 from pathlib import Path
 
 import lqempc as lq
-from lqempc.horizon import min_time_map
+from lqempc.loops.horizon import min_time_map
 
 from _common import parser
 

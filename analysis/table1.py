@@ -3,7 +3,7 @@
     python analysis/table1.py [--quick] [--out DIR]
 """
 
-import lqempc.reproduce as rp
+import lqempc.study.reproduce as rp
 
 from _common import parser
 

@@ -10,7 +10,8 @@ import pathlib
 import warnings
 
 import lqempc as lq
-from lqempc.survey import RHO_II, RHO_III, ModelSurvey, survey, survey_markdown
+from lqempc.core.machine import stamp
+from lqempc.study.survey import RHO_II, RHO_III, ModelSurvey, survey, survey_markdown
 
 from _common import parser
 
@@ -19,7 +20,7 @@ HEAD = """# The zoo
 lqempc's analyses on economic MPC models from the literature and on constructed hostile ones, one row
 per model: the paper's Table 1 across many models.  Every model's source and parameters are in its
 docstring (`lqempc.models`).  Built by `python analysis/zoo.py{quick}` ({mode}); the tests in
-`tests/test_zoo.py` check every model's steady state, margin and verdicts independently.
+`tests/test_models_zoo.py` check every model's steady state, margin and verdicts independently.
 
 - **active at x̄**: constraints active at the optimal steady state (rows of `EconomicOCP.g_names()`).
 - **dissipative (margin)**: `local_strict_dissipativity` and its margin, in units-free coordinates
@@ -78,6 +79,9 @@ def main():
     text = HEAD.format(quick=" --quick" if a.quick else "", mode="quick settings" if a.quick else "full settings",
                        N=N, n=n, rii=RHO_II, riii=RHO_III, Nmax=8 if a.quick else 12,
                        cl="80 to 160 steps with --quick" if a.quick else "300 to 600 steps")
+    command = "python analysis/zoo.py" + (" --quick" if a.quick else "") + (f" --models {a.models}" if a.models else "")
+    text += "\n" + stamp(command) + (" Rows of models not named were kept from the earlier run (--add), with their"
+                                     " times." if a.add else "") + "\n"
     text += "\n" + survey_markdown(rows) + "\n\nNotes per model:\n\n"
     for name, nt in notes.items():
         text += f"- **{name}**: " + "; ".join(f"{k}: {v}" for k, v in nt.items()) + "\n"

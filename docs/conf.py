@@ -53,7 +53,8 @@ if os.environ.get("LQEMPC_MATHJAX"):
         mathjax4_config["loader"] = {"paths": {"fonts": _fonts}}
 
 source_suffix = {".rst": "restructuredtext", ".ipynb": "myst-nb", ".md": "myst-nb"}
-exclude_patterns = ["_build", "**.ipynb_checkpoints", "jupyter_execute"]
+# performance/ and validation/ hold the generated parts of two pages (included there, not pages of their own)
+exclude_patterns = ["_build", "**.ipynb_checkpoints", "jupyter_execute", "performance/*", "validation/*"]
 templates_path = ["_templates"]
 
 html_theme = "pydata_sphinx_theme"

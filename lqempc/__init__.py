@@ -9,31 +9,37 @@ horizons.
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
+from . import _legacy
+
+_legacy.install()  # the module paths of the last release, for one release
+
 from . import models
 from .exceptions import ModelError, NotConvexError, SolverError, StudyError
 from .status import Status
 from .options import LQOptions, MinTimeOptions, OCPOptions
-from .problem import EconomicOCP, Scheme, as_scheme
-from .steady_state import SteadyState, solve_steady_state
-from .lq import LQApproximation, linearize, lq_model
-from .solution import Attempt, OCPSolution, shift_solution
-from .ocp import OCPSolver, ocp_solver, solve_ocp
-from .euler_lagrange import euler_lagrange_residuals
-from .dissipativity import QuadraticStorage, quadratic_storage, storage_for
-from .riccati import LQFeedback, RiccatiResult, lq_feedback, riccati_recursion
-from .convexity import Convexity, lq_ocp_convexity
-from .convexify import Convexification, convexify
-from .systems import canonical_adjoint
-from .qp import LQOCPSolver, lq_solver, solve_lq_ocp
-from .compare import LQComparison, compare_lq_nl
-from .assumptions import AssumptionReport, Check, check_assumptions
-from .invariance import InvarianceResult, adjoint_invariance
-from .turnpike import MultiplierEstimate, estimate_multiplier
-from .closed_loop import ClosedLoop, simulate_closed_loop
-from .invariant_planes import InvariantPlane, InvariantPlanes, invariant_planes
-from .horizon import MinTimeResult, MinTimeSolver, min_time_horizon, min_time_map, min_time_maps
-from .reachable import ReachableSample, reachable_basis, reachable_states
-from .sweep import HorizonStudy, grid_states, sobol_states, stabilizing_horizon
+from .model.problem import EconomicOCP, Scheme, as_scheme
+from .steady.sop import SteadyState, solve_steady_state
+from .lq.approximation import LQApproximation, linearize, lq_model
+from .model.solution import Attempt, OCPSolution, shift_solution
+from .ocp.solver import OCPSolver, ocp_solver, solve_ocp
+from .lq.euler_lagrange import euler_lagrange_residuals
+from .lq.dissipativity import QuadraticStorage, quadratic_storage, storage_for
+from .lq.riccati import LQFeedback, RiccatiResult, lq_feedback, riccati_recursion
+from .lq.convexity import Convexity, lq_ocp_convexity
+from .lq.convexify import Convexification, convexify
+from .core.systems import canonical_adjoint
+from .lq.qp.solver import LQOCPSolver, lq_solver, solve_lq_ocp
+from .analysis.compare import LQComparison, compare_lq_nl
+from .analysis.assumptions import AssumptionReport, Check, check_assumptions
+from .analysis.invariance import InvarianceResult, adjoint_invariance
+from .analysis.turnpike import MultiplierEstimate, estimate_multiplier
+from .loops.closed_loop import ClosedLoop, simulate_closed_loop
+from .analysis.invariant_planes import InvariantPlane, InvariantPlanes, invariant_planes
+from .loops.horizon import MinTimeResult, MinTimeSolver, min_time_horizon, min_time_map, min_time_maps
+from .loops.reachable import ReachableSample, reachable_basis, reachable_states
+from .loops.sweep import HorizonStudy, grid_states, sobol_states, stabilizing_horizon
+from .outlook.feasible import FeasibleSet, ViabilityKernel, feasible_set, feasible_sets, viability_kernel
+from .outlook.performance import ClosedLoopPerformance, PerformanceRow, closed_loop_performance
 from . import periodic
 from .periodic import (OrbitComparison, OrbitPoint, PeriodicCertificate, PeriodicHorizons, PeriodicInvariance,
                        PeriodicLQ, PeriodicOrbit, PeriodicSearch, PeriodicStudy, best_periodic_operation,
@@ -41,9 +47,21 @@ from .periodic import (OrbitComparison, OrbitPoint, PeriodicCertificate, Periodi
                        periodic_invariance, periodic_markdown, periodic_ocp_solver, periodic_study, plot_orbit,
                        simulate_periodic_closed_loop, solve_periodic_ocp, solve_periodic_orbit)
 from . import plotting
-from .cache import clear_cache
+from .core.cache import clear_cache
 from .interop.dompc import terminal_penalty
 from . import noise
+
+
+
+def __getattr__(name):
+    # ``lqempc.<old module>`` as an attribute (``lq.sweep.grid_states``), as before the packages: through the
+    # old module path, so with its DeprecationWarning
+    if name in _legacy.MOVED:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 try:
     __version__ = _version("lqempc")
@@ -68,4 +86,6 @@ __all__ = [
     "PeriodicCertificate", "periodic_certificate", "PeriodicInvariance", "periodic_invariance", "OrbitComparison",
     "compare_orbit_lq_nl", "PeriodicHorizons", "periodic_horizons", "PeriodicStudy", "periodic_study",
     "periodic_markdown", "plot_orbit",
+    "FeasibleSet", "ViabilityKernel", "feasible_set", "feasible_sets", "viability_kernel", "ClosedLoopPerformance",
+    "PerformanceRow", "closed_loop_performance",
 ]

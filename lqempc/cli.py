@@ -168,7 +168,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _finish(rep: dict, out, paper: bool) -> int:
-    from .reproduce import table1_markdown
+    from .study.reproduce import table1_markdown
 
     print(table1_markdown(rep, paper=paper))
     missing = rep.get("not_computed", [])
@@ -196,7 +196,7 @@ def _error(cmd: str, msg) -> int:
 def _user_model(args):
     """The model of ``analyze``: what ``MODULE:FACTORY`` returns, with ``--box`` applied."""
     from .exceptions import ModelError
-    from .problem import EconomicOCP
+    from .model.problem import EconomicOCP
 
     try:
         factory = load_factory(args.factory)
@@ -222,7 +222,7 @@ def _study(args) -> int:
     from pathlib import Path
 
     from .exceptions import ModelError, StudyError
-    from .reproduce import StudySettings, run_study
+    from .study.reproduce import StudySettings, run_study
     from .study import check_writable
 
     out = Path(args.out)

@@ -2,7 +2,7 @@
 
 Every setting that changes what a solver builds or returns lives in one of
 these objects, and every cache key is made from its ``key()``
-(:func:`lqempc.cache.make_key`): a setting left out of a key would hand back a
+(:func:`lqempc.core.cache.make_key`): a setting left out of a key would hand back a
 solver built for other settings, silently.
 """
 
@@ -85,7 +85,7 @@ class OCPOptions(_Options):
     storage : QuadraticStorage, optional
         Storage of the SQP's rotation (default: the one computed for the model).
     recall : int
-        Solutions a closed loop keeps with their states (:mod:`lqempc.recall`):
+        Solutions a closed loop keeps with their states (:mod:`lqempc.ocp.recall`):
         a warm-started solve from a state met again starts from its solution.
         0 switches this off; at most 1000.
 
@@ -158,7 +158,7 @@ class MinTimeOptions(_Options):
     ipopt : dict
         Extra Ipopt options.
     certify : bool
-        Exclude horizons by invariant hyperplanes (:func:`lqempc.invariant_planes`)
+        Exclude horizons by invariant hyperplanes (:func:`lqempc.analysis.invariant_planes`)
         before any phase-1 solve; ``False`` solves every horizon the search asks for.
 
     Examples

@@ -13,7 +13,7 @@ import re
 import numpy as np
 
 __all__ = ["plot_lq_errors", "plot_lq_trajectories", "plot_adjoints", "plot_min_time",
-           "plot_deviation_fit"]
+           "plot_deviation_fit", "plot_feasible_sets", "plot_regret"]
 
 _LABELS = {"x": r"$\|x_{LQ}-x\|_\infty$", "u": r"$\|u_{LQ}-u\|_\infty$",
            "lam": r"$\|\lambda_{LQ}-\lambda\|_\infty$", "mu": r"$\|\mu_{LQ}-\mu\|_\infty$"}
@@ -490,4 +490,73 @@ def plot_deviation_fit(N_values, deviations, fit=None, paper=(7.6e-2, 0.29)):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
+    return fig
+
+
+def plot_feasible_sets(outline: dict, path=None, N_max: "int | None" = None):
+    """Figure 1 (left) of the paper carried further: scheme (i)'s LQ feasible sets for several N, nested, with
+    the set of (ii)/(iii) and the viability kernel (``outline`` from the study's "feasible sets" stage)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.2, 4.4))
+    poly = lambda v: np.asarray(v, float).reshape(-1, 2)
+    for key, style, label in (("ii_iii", dict(color="0.85", zorder=1),
+                               "(ii)/(iii)" + (f", N = {N_max}" if N_max else "")),
+                              ("kernel", dict(color="none", edgecolor="k", hatch="//", zorder=2),
+                               "viability kernel")):
+        V = poly(outline[key])
+        if len(V) >= 3:
+            ax.fill(V[:, 0], V[:, 1], label=label, **style)
+    cmap = plt.get_cmap("viridis")
+    Ns = sorted(int(n) for n in outline["i"])
+    for j, N in enumerate(Ns):
+        V = poly(outline["i"][str(N)])
+        c = cmap(j / max(1, len(Ns) - 1))
+        if len(V) >= 3:
+            ax.fill(V[:, 0], V[:, 1], facecolor="none", edgecolor=c, lw=1.6, zorder=3 + j, label=f"(i), N = {N}")
+        elif len(V) == 2:  # a segment: offset in width so that nested segments stay visible
+            ax.plot(V[:, 0], V[:, 1], color=c, lw=2 + 1.5 * (len(Ns) - j), solid_capstyle="butt",
+                    zorder=3 + j, label=f"(i), N = {N}")
+        elif len(V) == 1:
+            ax.plot(V[0, 0], V[0, 1], "o", color=c, zorder=3 + j, label=f"(i), N = {N}")
+    xb = outline["x_bar"]
+    ax.plot(xb[0], xb[1], "r*", ms=12, zorder=20, label=r"$\bar x$")
+    names = outline.get("names") or ["x[0]", "x[1]"]
+    ax.set_xlabel(_tex_name(names[0]))
+    ax.set_ylabel(_tex_name(names[1]))
+    ax.set_title("feasible sets of the LQ approximation")
+    ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8, frameon=False)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=130, bbox_inches="tight")
+        plt.close(fig)
+    return fig
+
+
+def plot_regret(summary: list, path=None):
+    """Closed-loop regret against N, one curve per scheme (mean and worst over the initial states)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.2, 3.6))
+    colors = {"i": "C0", "ii": "C1", "iii": "C2"}
+    positive = []
+    for s in ("i", "ii", "iii"):
+        rows = sorted((r for r in summary if r["scheme"] == s and r["count"]), key=lambda r: r["N"])
+        if not rows:
+            continue
+        N = [r["N"] for r in rows]
+        worst = np.array([r["worst"] for r in rows], float)
+        mean = np.array([r["mean"] for r in rows], float)
+        positive += list(worst[worst > 0])
+        ax.plot(N, np.maximum(worst, 1e-16), "o-", color=colors[s], label=f"({s}) worst")
+        ax.plot(N, np.maximum(mean, 1e-16), "s--", color=colors[s], alpha=0.6, label=f"({s}) mean")
+    if positive and max(positive) / max(min(positive), 1e-16) > 100:
+        ax.set_yscale("log")
+    ax.set_xlabel("horizon N")
+    ax.set_ylabel("regret (cost units)")
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.set_title("closed-loop economic regret against the best T-step input")
+    ax.legend(fontsize=8, ncol=2, frameon=False)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=130, bbox_inches="tight")
+        plt.close(fig)
     return fig

@@ -12,7 +12,7 @@ def cstr():
 @pytest.fixture(scope="session")
 def quick_report(tmp_path_factory):
     """``(folder, report dict)`` of one ``reproduce --quick``, shared by every test that reads a report."""
-    from lqempc.reproduce import reproduce
+    from lqempc.study.reproduce import reproduce
 
     out = tmp_path_factory.mktemp("rep")
     rep = reproduce(out, quick=True, quiet=True)
@@ -47,9 +47,9 @@ def lq_example_closed_form():
 
 @pytest.fixture
 def start_spy(monkeypatch):
-    """``start_spy(name)``: the list of what ``lqempc.newton.<name>`` (a fused start) returns from then on:
+    """``start_spy(name)``: the list of what ``lqempc.ocp.newton.method.<name>`` (a fused start) returns from then on:
     ``"result"``, ``"continue"`` (an iterate handed to the stepwise path) or ``"none"``."""
-    import lqempc.newton as newton_mod
+    import lqempc.ocp.newton.method as newton_mod
 
     def spy(name: str) -> list:
         kinds, real = [], getattr(newton_mod, name)

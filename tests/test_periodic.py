@@ -109,7 +109,7 @@ def test_search_finds_period_two_and_records_what_it_tried(small):
 
 
 def test_one_solver_per_period(small):
-    from lqempc.cache import BUILDS
+    from lqempc.core.cache import BUILDS
 
     prob, ss, _ = small
     before = BUILDS["OrbitNLP"]
@@ -157,7 +157,7 @@ def test_failed_search_is_a_status_not_a_result():
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2", None])
 def test_bad_period_is_one_line(small, bad):
     prob = small[0]
-    for call in (lambda: prob.lift(bad), lambda: lq.solve_periodic_orbit(prob, bad),
+    for call in (lambda: lq.periodic.lift_model(prob, bad), lambda: lq.solve_periodic_orbit(prob, bad),
                  lambda: lq.best_periodic_operation(prob, [1, bad])):
         with pytest.raises(lq.ModelError) as err:
             call()
@@ -167,7 +167,7 @@ def test_bad_period_is_one_line(small, bad):
 # -- the lift --------------------------------------------------------------------------------------------------
 def test_lifted_steady_state_is_the_orbit(small):
     prob, _, orb = small
-    lifted = prob.lift(2)
+    lifted = lq.periodic.lift_model(prob, 2)
     assert (lifted.nx, lifted.nu, lifted.name) == (1, 2, "tiny-lift2")
     lss = lq.solve_steady_state(lifted)   # the lifted SOP, by its own multistart
     o = at_phase_of(orb, lss.x)
@@ -182,7 +182,7 @@ def test_lifted_steady_state_is_the_orbit(small):
 def test_lift_of_a_nonlinear_model(eo):
     prob, ss, _ = eo
     orb = lq.solve_periodic_orbit(prob, 2, steady_state=ss)
-    lifted = prob.lift(2)
+    lifted = lq.periodic.lift_model(prob, 2)
     lss = lq.solve_steady_state(lifted, initial_guesses=[np.concatenate([orb.x[0], orb.u.ravel()])])
     o = at_phase_of(orb, lss.x)
     np.testing.assert_allclose(lss.x, o.x[0], atol=1e-7)
@@ -196,7 +196,7 @@ def test_lift_of_a_nonlinear_model(eo):
 
 # -- the witness -------------------------------------------------------------------------------------------------
 def test_witness_check_is_registered_out_of_the_fast_set(small):
-    from lqempc.checks import CHECKS
+    from lqempc.analysis.checks import CHECKS
 
     assert CHECKS["optimal_steady_state_operation"].compare
     prob, ss, _ = small
@@ -451,3 +451,19 @@ def test_study_and_its_section(small, tmp_path):
     assert "Stationarity holds" in text and "Optimality" in text
     out = lq.plot_orbit(orb, ss, tmp_path / "orbit.png")
     assert out.stat().st_size > 10_000
+
+
+def test_the_model_layer_shims_warn_and_give_the_same_model(small):
+    """``EconomicOCP.lift`` and ``EconomicOCP.from_do_mpc`` stay one release as shims of
+    :func:`lqempc.periodic.lift_model` and :func:`lqempc.interop.from_do_mpc`, with a DeprecationWarning."""
+    prob = small[0]
+    with pytest.warns(DeprecationWarning, match="lqempc.periodic.lift_model"):
+        old = prob.lift(2)
+    new = lq.periodic.lift_model(prob, 2)
+    z = np.linspace(0.1, 0.9, old.nx + old.nu)
+    x, u = z[:old.nx], z[old.nx:]
+    assert (old.nx, old.nu, old.name) == (new.nx, new.nu, new.name)
+    np.testing.assert_allclose(np.array(old.f(x, u), float), np.array(new.f(x, u), float))
+    np.testing.assert_allclose(float(old.ell(x, u)), float(new.ell(x, u)))
+    with pytest.warns(DeprecationWarning, match="lqempc.interop.from_do_mpc"), pytest.raises(lq.ModelError):
+        lq.EconomicOCP.from_do_mpc(object(), t_step=0.1)

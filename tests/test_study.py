@@ -83,7 +83,7 @@ def test_no_steady_state_reports_just_that(tmp_path):
     out = tmp_path / "nss"
     r = run("analyze", f"{MODELS}:no_steady_state", "--quick", "--out", str(out))
     assert r.returncode == 1
-    assert "not computed: steady state (and 9 stages that need it)" in r.stdout
+    assert "not computed: steady state (and 11 stages that need it)" in r.stdout
     md = (out / "report.md").read_text()
     assert "Infeasible_Problem_Detected" in md and "Table 1" not in md
     rep = json.loads((out / "report.json").read_text())
@@ -214,13 +214,13 @@ def test_slow_mode_closed_loops_run_long_enough(tmp_path):
 
 def _table1_only(prob, out):
     """Table 1's stages alone (steady state, min-time, the three sweeps) on a small grid, in this process."""
-    from lqempc.reproduce import StudySettings
+    from lqempc.study.reproduce import StudySettings
     from lqempc.study import STAGES, StudyContext, run_stages
 
     st = StudySettings.make(quick=True)
     st.grid, st.cl_states_i, st.N_ii, st.N_iii, st.tol_sweep = 5, 2, (1, 2, 3), (1, 2), ()
     wanted = {"steady state", "min-time (i)", "closed loops (i)", "closed loops (ii)", "closed loops (iii)"}
-    from lqempc.parallel import study_executor
+    from lqempc.loops.parallel import study_executor
 
     with study_executor(2) as ex:
         ctx = StudyContext(prob=prob, settings=st, out=out, quiet=True, executor=ex, rep={})

@@ -23,9 +23,9 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import ModelError
-from ..problem import EconomicOCP
-from ..steady_state import SteadyState
-from ..wording import plural
+from ..model.problem import EconomicOCP
+from ..steady.sop import SteadyState
+from ..core.wording import plural
 
 __all__ = ["from_do_mpc", "terminal_penalty", "dompc_settings"]
 
@@ -468,7 +468,7 @@ def dompc_settings(prob: EconomicOCP, kind: str = "mpc") -> dict:
     Notes
     -----
     With these settings do-mpc's collocation equations are lqempc's Radau IIA
-    steps (:mod:`lqempc.discretize`), which lqempc solves by ``newton``
+    steps (:mod:`lqempc.model.discretize`), which lqempc solves by ``newton``
     Newton iterations written out in SX and do-mpc as NLP constraints (the
     simulator: CasADi's collocation integrator with a rootfinder), so the
     maps agree to the Newton residual.  The stage costs agree for a model

@@ -29,7 +29,7 @@ Models from the economic MPC literature, with their published data
   integrator as dynamics.
 
 A model of real-plant size: :func:`distillation_column`, Skogestad's column A
-(82 states, composed evaluation, :mod:`lqempc.evaluation`).
+(82 states, composed evaluation, :mod:`lqempc.model.evaluation`).
 
 :data:`ZOO` maps a short name to each factory.
 """

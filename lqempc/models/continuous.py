@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from ..problem import EconomicOCP
+from ..model.problem import EconomicOCP
 
 __all__ = ["van_de_vusse", "VAN_DE_VUSSE", "bailey"]
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..problem import EconomicOCP
+from ..model.problem import EconomicOCP
 
 __all__ = ["cstr", "cstr_chain"]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..problem import EconomicOCP
+from ..model.problem import EconomicOCP
 
 __all__ = ["distillation_column", "COLUMN_A"]
 

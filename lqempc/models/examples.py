@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..problem import EconomicOCP
+from ..model.problem import EconomicOCP
 
 __all__ = ["lq_example", "bound_active", "indefinite_storage", "active_indefinite", "rotation_matrix",
            "LQ_EXAMPLE_DATA", "INDEFINITE_STORAGE_DATA"]

@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import ModelError
-from ..problem import EconomicOCP
+from ..model.problem import EconomicOCP
 
 __all__ = ["williams_otto", "ethylene_oxide", "jacketed_cstr", "evaporator", "growth", "ModelZoo",
            "quadruple_tank", "gruene_linear", "cstr_cvodes",

@@ -2,7 +2,7 @@
 
 - :func:`solve_periodic_orbit`, :func:`best_periodic_operation`: the cheapest
   ``P``-periodic orbits, verified by simulation and KKT residuals;
-- :meth:`lqempc.EconomicOCP.lift`: the ``P``-step model, whose steady states are the orbits;
+- :func:`lift_model`: the ``P``-step model, whose steady states are the orbits;
 - :func:`solve_periodic_ocp`, :func:`simulate_periodic_closed_loop` (also
   ``solve_ocp(..., orbit=)`` and ``simulate_closed_loop(..., orbit=)``): the
   time-varying terminal schemes along an orbit;
@@ -12,7 +12,7 @@
 - :func:`periodic_horizons`: minimal stabilizing horizons of the three periodic schemes (a periodic Table 1);
 - :func:`periodic_study`, :func:`periodic_markdown`, :func:`plot_orbit`: the report's section.
 
-The check ``optimal_steady_state_operation`` of :mod:`lqempc.checks` uses
+The check ``optimal_steady_state_operation`` of :mod:`lqempc.analysis.checks` uses
 :func:`lqempc.periodic.witness.steady_state_witness`.
 """
 
@@ -27,10 +27,12 @@ from .compare import OrbitComparison, compare_orbit_lq_nl
 from .horizons import PeriodicHorizons, periodic_horizons
 from .study import PeriodicStudy, periodic_markdown, periodic_study
 from .plot import plot_orbit
+from .lift import lift_model
+from . import witness  # noqa: F401 (registers the check optimal_steady_state_operation)
 
 __all__ = ["PeriodicOrbit", "OrbitPoint", "solve_periodic_orbit", "check_period", "GAIN_TOL", "PeriodicSearch",
            "best_periodic_operation", "as_periods", "orbit_guess", "periodic_ocp_solver", "solve_periodic_ocp",
            "simulate_periodic_closed_loop", "orbit_deviation", "PeriodicLQ", "linearize_orbit",
            "PeriodicCertificate", "periodic_certificate", "PeriodicInvariance", "periodic_invariance",
            "OrbitComparison", "compare_orbit_lq_nl", "PeriodicHorizons", "periodic_horizons", "PeriodicStudy",
-           "periodic_study", "periodic_markdown", "plot_orbit"]
+           "periodic_study", "periodic_markdown", "plot_orbit", "lift_model"]

@@ -6,10 +6,11 @@ from typing import Optional
 
 import numpy as np
 
-from ..closed_loop import ClosedLoop
+from ..core.hooks import provide
+from ..loops.closed_loop import ClosedLoop
 from ..options import OCPOptions
-from ..problem import EconomicOCP, as_scheme, check_horizon, check_state, check_steps
-from ..steady_state import SteadyState
+from ..model.problem import EconomicOCP, as_scheme, check_horizon, check_state, check_steps
+from ..steady.sop import SteadyState
 from .orbit import PeriodicOrbit
 from .schemes import check_orbit, check_phase, orbit_guess, periodic_ocp_solver, shift_on_orbit
 
@@ -98,3 +99,6 @@ def simulate_periodic_closed_loop(prob: EconomicOCP, x0, N: int, scheme, steps: 
     return ClosedLoop(x=X, u=np.array(us).reshape(-1, prob.nu), success=failed is None,
                       deviation=float(np.linalg.norm(X[-1] - end)), statuses=tuple(statuses), solvers=tuple(solvers),
                       failed_step=failed, stopped_early=early, solve_times=np.array(times), scheme=s, N=N)
+
+
+provide("periodic.closed_loop", simulate_periodic_closed_loop)  # lqempc.simulate_closed_loop(..., orbit=)

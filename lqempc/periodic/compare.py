@@ -15,9 +15,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ..exceptions import ModelError
-from ..problem import EconomicOCP, Scheme, as_scheme, check_horizon
-from ..results import Result
-from ..steady_state import SteadyState
+from ..model.problem import EconomicOCP, Scheme, as_scheme, check_horizon
+from ..core.results import Result
+from ..steady.sop import SteadyState
 from .dissipativity import orbit_scaling, stage_active_rows
 from .lq import PeriodicLQ, linearize_orbit
 from .orbit import PeriodicOrbit

@@ -12,7 +12,7 @@ the critical subspace of the stage's active rows) is the local,
 second-order form of periodic strict dissipativity at the orbit (Zanon,
 Grüne & Diehl 2017): the orbit is then a strict local optimum of periodic
 operation, and nothing more is certified.  The lifted certificate is the
-steady-state test of :func:`lqempc.quadratic_storage` on ``prob.lift(P)`` at
+steady-state test of :func:`lqempc.quadratic_storage` on ``lift_model(prob, P)`` at
 the orbit, which certifies the same locally for the ``P``-step system.
 """
 
@@ -24,9 +24,10 @@ from typing import Optional
 
 import numpy as np
 
-from ..problem import EconomicOCP
-from ..results import Result
-from ..scaling import variable_scales
+from ..model.problem import EconomicOCP
+from ..core.results import Result
+from ..model.scaling import variable_scales
+from .lift import lift_model
 from .lq import PeriodicLQ, linearize_orbit
 from .orbit import PeriodicOrbit
 
@@ -78,7 +79,7 @@ class PeriodicCertificate(Result):
 
 
 def orbit_scaling(prob: EconomicOCP, plq: PeriodicLQ) -> tuple[np.ndarray, np.ndarray, float]:
-    """``(z scales, row scales, cost scale)`` of an orbit, as :func:`lqempc.scaling.scaling_of` at a steady state."""
+    """``(z scales, row scales, cost scale)`` of an orbit, as :func:`lqempc.model.scaling.scaling_of` at a steady state."""
     lb, ub = np.concatenate([prob.x_lb, prob.u_lb]), np.concatenate([prob.x_ub, prob.u_ub])
     blo, bhi = prob._box
     z = np.abs(np.hstack([plq.x, plq.u])).max(axis=0)
@@ -173,12 +174,12 @@ def periodic_storage(plq: PeriodicLQ, sz: np.ndarray, rows: np.ndarray, c: float
 
 
 def lifted_certificate(prob: EconomicOCP, orbit: PeriodicOrbit) -> PeriodicCertificate:
-    """The steady-state storage test (:func:`lqempc.storage_for`) on ``prob.lift(P)`` at the orbit."""
-    from ..dissipativity import storage_for
-    from ..lq import linearize
+    """The steady-state storage test (:func:`lqempc.storage_for`) on ``lift_model(prob, P)`` at the orbit."""
+    from ..lq.dissipativity import storage_for
+    from ..lq.approximation import linearize
     from .lift import lifted_steady_state
 
-    lifted = prob.lift(orbit.period)
+    lifted = lift_model(prob, orbit.period)
     lqa = linearize(lifted, lifted_steady_state(prob, lifted, orbit, 0))
     act = lqa.active_rows()
     names = lifted.g_names()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..noise import quiet
-from ..problem import EconomicOCP
+from ..model.problem import EconomicOCP
 
 __all__ = ["sinusoidal_guesses", "simulate_periodic_input", "repeated"]
 

@@ -7,9 +7,9 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..problem import EconomicOCP, Scheme, check_horizon
-from ..results import Result
-from ..steady_state import SteadyState
+from ..model.problem import EconomicOCP, Scheme, check_horizon
+from ..core.results import Result
+from ..steady.sop import SteadyState
 from .closed_loop import orbit_deviation, simulate_periodic_closed_loop
 from .orbit import PeriodicOrbit
 from .schemes import check_orbit

@@ -21,10 +21,10 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..euler_lagrange import euler_lagrange_residuals, max_residual
-from ..problem import EconomicOCP, check_horizon
-from ..results import Result
-from ..steady_state import SteadyState
+from ..lq.euler_lagrange import euler_lagrange_residuals, max_residual
+from ..model.problem import EconomicOCP, check_horizon
+from ..core.results import Result
+from ..steady.sop import SteadyState
 from .guesses import sinusoidal_guesses
 from .orbit import PeriodicOrbit
 from .schemes import check_orbit, orbit_cost, orbit_guess, periodic_ocp_solver, solve_periodic_ocp

@@ -1,6 +1,6 @@
 r"""The P-step (lifted) model: a P-periodic orbit of a model is a steady state of its lift.
 
-:func:`lift_model` builds it (``EconomicOCP.lift``); :func:`lifted_steady_state`
+:func:`lift_model` builds it (``EconomicOCP.lift`` is its deprecated shim); :func:`lifted_steady_state`
 writes an orbit as the lifted model's steady state with its multipliers, so
 that the steady-state machinery (LQ data, storage certificate) applies to it.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..problem import EconomicOCP
+from ..model.problem import EconomicOCP
 from ..status import Status
 
 __all__ = ["lift_model", "lifted_steady_state", "lifted_state_rows"]
@@ -75,7 +75,7 @@ def lift_model(prob: EconomicOCP, P: int) -> EconomicOCP:
 
 
 def lifted_steady_state(prob: EconomicOCP, lifted: EconomicOCP, orbit, phase: int = 0):
-    r"""The orbit started at ``phase`` as a :class:`lqempc.SteadyState` of ``lifted = prob.lift(P)``.
+    r"""The orbit started at ``phase`` as a :class:`lqempc.SteadyState` of ``lifted = lift_model(prob, P)``.
 
     Notes
     -----
@@ -86,7 +86,7 @@ def lifted_steady_state(prob: EconomicOCP, lifted: EconomicOCP, orbit, phase: in
     bounds of :math:`x_0`, input bounds of every :math:`u_k`, :math:`h` of every
     stage, state bounds of :math:`x_1..x_{P-1}`).
     """
-    from ..steady_state import SteadyState
+    from ..steady.sop import SteadyState
 
     o = orbit.shifted(phase)
     P, nx, nu = o.period, prob.nx, prob.nu

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..problem import EconomicOCP
-from ..results import Result
+from ..model.problem import EconomicOCP
+from ..core.results import Result
 from .orbit import PeriodicOrbit
 from .stage import stage_derivatives
 

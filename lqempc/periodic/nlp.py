@@ -7,9 +7,9 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..multipliers import split_two_sided
+from ..core.multipliers import split_two_sided
 from ..noise import quiet
-from ..problem import EconomicOCP
+from ..model.problem import EconomicOCP
 from .stage import stage_derivatives
 
 __all__ = ["OrbitNLP", "orbit_nlp", "IPOPT_ORBIT", "MAX_PERIODS"]
@@ -32,7 +32,7 @@ class OrbitNLP:
     def __init__(self, prob: EconomicOCP, P: int, ipopt: "dict | None" = None):
         self.prob, self.P = prob, P
         nx, nu, nh = prob.nx, prob.nu, prob.nh
-        if prob.evaluation == "compose":  # the composed stages' derivatives (lqempc.stage_nlp)
+        if prob.evaluation == "compose":  # the composed stages' derivatives (lqempc.model.stage_nlp)
             self.solver = _stage_orbit_nlp(prob, P).solver(f"orbit_{P}", {**IPOPT_ORBIT, **(ipopt or {})})
         else:
             x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
@@ -81,8 +81,8 @@ class OrbitNLP:
 
 
 def _stage_orbit_nlp(prob: EconomicOCP, P: int):
-    """The periodic problem as a :class:`lqempc.stage_nlp.StageNLP` (models whose stages are composed)."""
-    from ..stage_nlp import Block, StageNLP
+    """The periodic problem as a :class:`lqempc.model.stage_nlp.StageNLP` (models whose stages are composed)."""
+    from ..model.stage_nlp import Block, StageNLP
 
     nx, nu = prob.nx, prob.nu
     xi = lambda k: np.arange(k * nx, (k + 1) * nx)
@@ -100,13 +100,13 @@ MAX_PERIODS = 24
 def orbit_nlp(prob: EconomicOCP, P: int) -> OrbitNLP:
     """The :class:`OrbitNLP` of ``(prob, P)``, built once.
 
-    All periods of a model share one entry of :mod:`lqempc.cache` (an inner
+    All periods of a model share one entry of :mod:`lqempc.core.cache` (an inner
     store of :data:`MAX_PERIODS`), so that a search over twenty periods does
     not push the model's steady state and OCP solvers out of its entries.
     """
     from collections import OrderedDict
 
-    from ..cache import BUILDS, cached, make_key
+    from ..core.cache import BUILDS, cached, make_key
 
     store = cached(prob, make_key("OrbitNLPs"), OrderedDict, "OrbitNLPs")
     if P not in store:

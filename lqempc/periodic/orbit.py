@@ -9,10 +9,10 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ..exceptions import ModelError
-from ..problem import EconomicOCP
-from ..results import Result
+from ..model.problem import EconomicOCP
+from ..core.results import Result
 from ..status import Status, ipopt_status
-from ..steady_state import SteadyState, default_steady_state
+from ..steady.sop import SteadyState, default_steady_state
 from .guesses import sinusoidal_guesses
 from .nlp import orbit_nlp
 from .polish import polish_orbit
@@ -94,7 +94,7 @@ class PeriodicOrbit(Result):
     steady_state_cost : float
         ``ℓ(x̄, ū)`` (NaN without a steady state).
     gain_reference : float
-        ``|ℓ(x̄, ū)|``, or the model's cost scale (:class:`lqempc.scaling.Scaling`)
+        ``|ℓ(x̄, ū)|``, or the model's cost scale (:class:`lqempc.model.scaling.Scaling`)
         where ``|ℓ(x̄, ū)|`` is below ``1e-6`` of it.
     verification : dict
         ``closure`` (``|x_P - x_0|`` simulated from ``x̄_0``), ``simulated_average_cost``,
@@ -104,7 +104,7 @@ class PeriodicOrbit(Result):
     starts : tuple of dict
         One entry per start: its kind, Ipopt's status and the average cost.
     model : str
-        Fingerprint of the model (:func:`lqempc.cache.model_fingerprint`):
+        Fingerprint of the model (:func:`lqempc.core.cache.model_fingerprint`):
         a time-varying scheme refuses an orbit of another model.
     model_name : str
     x_names, u_names : tuple of str
@@ -217,7 +217,7 @@ def scales(prob: EconomicOCP, ss: Optional[SteadyState]) -> tuple[np.ndarray, fl
     """Row scales of ``g`` and the cost scale of the model at its steady state (ones without one)."""
     if ss is None or not ss.success:
         return np.ones(prob.ng), 1.0
-    from ..lq import linearize
+    from ..lq.approximation import linearize
 
     sc = linearize(prob, ss).scaling
     return sc.rows, float(sc.cost)
@@ -308,7 +308,7 @@ def solve_periodic_orbit(prob: EconomicOCP, P: int, *, steady_state: Optional[St
         ...
     lqempc.exceptions.ModelError: P must be a positive integer, got 0
     """
-    from ..cache import cached, make_key, model_fingerprint
+    from ..core.cache import cached, make_key, model_fingerprint
 
     if not isinstance(prob, EconomicOCP):
         raise ModelError(f"prob must be an EconomicOCP, got {type(prob).__name__}")
@@ -372,10 +372,10 @@ def _best(prob, nlp, ss, results: list, common: dict) -> PeriodicOrbit:
 
 def minimal_period(prob: EconomicOCP, ss: Optional[SteadyState], X: np.ndarray, U: np.ndarray) -> int:
     """The least divisor ``d`` of ``P = len(X)`` with ``X``, ``U`` ``d``-periodic, to :data:`VERIFY_TOL` of
-    each variable's scale (:mod:`lqempc.scaling`; ones without a steady state)."""
+    each variable's scale (:mod:`lqempc.model.scaling`; ones without a steady state)."""
     P = X.shape[0]
     if ss is not None and ss.success:
-        from ..lq import linearize
+        from ..lq.approximation import linearize
 
         sc = linearize(prob, ss).scaling
         sx, su = sc.x, sc.u

@@ -7,7 +7,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..steady_state import SteadyState
+from ..steady.sop import SteadyState
 from .orbit import PeriodicOrbit
 
 __all__ = ["plot_orbit"]

@@ -21,12 +21,13 @@ from typing import Optional
 
 import numpy as np
 
+from ..core.hooks import provide
 from ..exceptions import ModelError
 from ..options import OCPOptions
-from ..problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
-from ..solution import OCPSolution
+from ..model.problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state
+from ..model.solution import OCPSolution
 from ..status import Status
-from ..steady_state import SteadyState
+from ..steady.sop import SteadyState
 from .orbit import PeriodicOrbit
 
 __all__ = ["check_orbit", "check_phase", "orbit_guess", "orbit_cost", "periodic_ocp_solver", "solve_periodic_ocp",
@@ -35,7 +36,7 @@ __all__ = ["check_orbit", "check_phase", "orbit_guess", "orbit_cost", "periodic_
 
 def check_orbit(prob: EconomicOCP, orbit: object) -> PeriodicOrbit:
     """``orbit`` if it is a successful :class:`PeriodicOrbit` of ``prob``, else a one-line ``ModelError``."""
-    from ..cache import cached, make_key, model_fingerprint
+    from ..core.cache import cached, make_key, model_fingerprint
 
     if not isinstance(orbit, PeriodicOrbit):
         raise ModelError(f"orbit must be an lqempc.PeriodicOrbit, got {type(orbit).__name__}")
@@ -128,8 +129,8 @@ def periodic_ocp_solver(prob: EconomicOCP, N: int, scheme, orbit: PeriodicOrbit,
     >>> s is lq.periodic_ocp_solver(prob, 5, "iii", orb), s.terminal.phase
     (True, 0)
     """
-    from ..cache import cached, make_key
-    from ..ocp import OCPSolver, ocp_options, ocp_solver
+    from ..core.cache import cached, make_key
+    from ..ocp.solver import OCPSolver, ocp_options, ocp_solver
 
     N, s = check_horizon(N), as_scheme(scheme)
     check_orbit(prob, orbit)
@@ -190,3 +191,6 @@ def solve_periodic_ocp(prob: EconomicOCP, x0, N: int, scheme, *, orbit: Periodic
     solver = periodic_ocp_solver(prob, N, s, orbit, phase, steady_state=steady_state, options=options, method=method)
     guess = warm_start if warm_start is not None else orbit_guess(prob, orbit, phase, N, s, x0)
     return solver.solve(x0, warm_start=guess, raise_on_failure=raise_on_failure)
+
+
+provide("periodic.solve_ocp", solve_periodic_ocp)  # lqempc.solve_ocp(..., orbit=)

@@ -8,10 +8,10 @@ from typing import Iterable, Optional
 import numpy as np
 
 from ..exceptions import ModelError
-from ..problem import EconomicOCP
-from ..results import Result
+from ..model.problem import EconomicOCP
+from ..core.results import Result
 from ..status import Status
-from ..steady_state import SteadyState
+from ..steady.sop import SteadyState
 from .guesses import repeated, sinusoidal_guesses
 from .orbit import GAIN_TOL, PeriodicOrbit, _steady_state_or_none, check_period, solve_periodic_orbit
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..problem import EconomicOCP
+from ..model.problem import EconomicOCP
 
 __all__ = ["StageDerivatives", "stage_derivatives"]
 
@@ -28,7 +28,7 @@ class StageDerivatives:
         z = ca.vertcat(x, u)
         self._maps: dict = {}
         if prob.evaluation == "compose":  # f and ℓ from the composed stages, g (bounds and h) in SX
-            from ..evaluation import stages_of
+            from ..model.evaluation import stages_of
 
             self._composed = stages_of(prob)
             g = prob.g(x, u)
@@ -62,7 +62,7 @@ class StageDerivatives:
 
 
 def stage_derivatives(prob: EconomicOCP) -> StageDerivatives:
-    """The :class:`StageDerivatives` of ``prob``, built once (:mod:`lqempc.cache`)."""
-    from ..cache import cached, make_key
+    """The :class:`StageDerivatives` of ``prob``, built once (:mod:`lqempc.core.cache`)."""
+    from ..core.cache import cached, make_key
 
     return cached(prob, make_key("StageDerivatives"), lambda: StageDerivatives(prob), "StageDerivatives")

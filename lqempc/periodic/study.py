@@ -15,9 +15,9 @@ from typing import Optional
 
 import numpy as np
 
-from ..problem import EconomicOCP
-from ..results import Result
-from ..steady_state import SteadyState
+from ..model.problem import EconomicOCP
+from ..core.results import Result
+from ..steady.sop import SteadyState
 
 __all__ = ["PeriodicStudy", "periodic_study", "periodic_markdown"]
 
@@ -87,9 +87,9 @@ def _part(notes: dict, key: str, fn):
 
 
 def _witness(prob, ss, search) -> dict:
-    from ..assumptions import run_check
-    from ..checks import CheckContext
-    from ..lq import linearize
+    from ..analysis.assumptions import run_check
+    from ..analysis.checks import CheckContext
+    from ..lq.approximation import linearize
 
     chk = run_check("optimal_steady_state_operation", CheckContext(prob, ss, linearize(prob, ss), periods=search))
     return {"holds": chk.holds, "detail": chk.detail}
@@ -178,7 +178,7 @@ def _num(v, digits: int = 4) -> str:
 
 
 def _table(header: list, rows: list) -> list:
-    from ..report.format import table  # imported here: lqempc.report renders this module's section
+    from ..core.markdown import table
 
     return table(header, [[str(c) for c in r] for r in rows])
 

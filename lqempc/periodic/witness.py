@@ -1,6 +1,6 @@
 """The check ``optimal_steady_state_operation``: a periodic orbit as a witness against optimal steady-state operation.
 
-Registered in :mod:`lqempc.checks` (with ``compare=True``: it solves periodic
+Registered in :mod:`lqempc.analysis.checks` (with ``compare=True``: it solves periodic
 problems, so it is not part of the fast set of ``check_assumptions(compare=False)``).
 """
 
@@ -11,8 +11,9 @@ from typing import Optional
 import casadi as ca
 import numpy as np
 
-from ..problem import EconomicOCP
-from ..steady_state import SteadyState
+from ..analysis.checks import CheckContext, check
+from ..model.problem import EconomicOCP
+from ..steady.sop import SteadyState
 from .search import PeriodicSearch, best_periodic_operation
 
 __all__ = ["steady_state_witness", "CHECK_PERIODS", "exact_lq"]
@@ -21,7 +22,7 @@ __all__ = ["steady_state_witness", "CHECK_PERIODS", "exact_lq"]
 CHECK_PERIODS = tuple(range(2, 13))
 #: the check's budget of starts (Ipopt solves) over all its periods; P = 2..12 takes 45
 CHECK_MAX_STARTS = 48
-#: the budget for models whose stages are composed (lqempc.evaluation), with one sinusoid per period
+#: the budget for models whose stages are composed (lqempc.model.evaluation), with one sinusoid per period
 CHECK_MAX_STARTS_LARGE = 10
 
 
@@ -46,7 +47,7 @@ def _global_certificate(prob: EconomicOCP, lqa) -> Optional[str]:
     dissipativity on all of Z, with a storage bounded on X when X is bounded or
     :math:`P \succeq 0`.
     """
-    from ..dissipativity import storage_for
+    from ..lq.dissipativity import storage_for
 
     if not exact_lq(prob):
         return None
@@ -60,7 +61,7 @@ def _global_certificate(prob: EconomicOCP, lqa) -> Optional[str]:
 
 def steady_state_witness(prob: EconomicOCP, ss: SteadyState, lqa, *, periods=None,
                          local_margin: Optional[float] = None) -> tuple:
-    """``(holds, detail, data)`` of the check (:func:`lqempc.checks.check` protocol).
+    """``(holds, detail, data)`` of the check (:func:`lqempc.analysis.checks.check` protocol).
 
     Parameters
     ----------
@@ -117,3 +118,14 @@ def steady_state_witness(prob: EconomicOCP, ss: SteadyState, lqa, *, periods=Non
              if local_margin is not None and local_margin > 0 else "")
     return None, (f"no periodic orbit is cheaper than ℓ(x̄, ū) ({search.searched()}){local}; a longer period or "
                   "another start may still be, so optimal steady-state operation is not proven."), data
+
+
+@check("optimal_steady_state_operation", "1 (optimal operation)", compare=True)
+def optimal_steady_state_operation(ctx: CheckContext):
+    """A periodic orbit cheaper than ``ℓ(x̄, ū)`` refutes optimal steady-state operation, hence Assumption 1
+    (:func:`steady_state_witness`); in the slow set, as it solves periodic problems.  Registered here, a layer
+    above the other checks, so it runs after them."""
+    applies = not (ctx.active.size and not ctx.strictly_complementary)  # as local_strict_dissipativity
+    st = ctx.storage if applies else None
+    return steady_state_witness(ctx.prob, ctx.ss, ctx.lqa, periods=ctx.periods,
+                                local_margin=st.margin if st is not None and st.success else None)

@@ -9,7 +9,7 @@ failed, the run table last.
 
 from __future__ import annotations
 
-from . import sections
+from . import outlook, sections
 from .html import render_html
 from .sections import CHECKS_EXPLAINED
 from .table1 import PAPER, table1_markdown, table1_section
@@ -23,7 +23,7 @@ def render_markdown(rep: dict, paper: bool) -> str:
     ok = rep.get("stages", {}).get("steady state", {}).get("status") == "done"
     t1 = lambda r, p: table1_section(r, p, sections.not_computed)
     body = (sections.steady_state, t1, sections.assumptions, sections.lq_vs_nl, sections.invariance,
-            sections.periodic)
+            sections.periodic, outlook.feasible_sets, outlook.performance)
     if not ok:  # without a steady state nothing else
         body = (sections.steady_state,)
     for section in (*body, sections.run):

@@ -106,7 +106,7 @@ def _meaning(rep: dict) -> list[str]:
             L[0] += (f" (a step moving each state by at most {cl.get('fixed_point_tol', 1e-10):.0e} of its range), "
                      "reached by "
                      "Steffensen's acceleration where a loop converges along real modes (its limit extrapolated, "
-                     "then verified by that step: lqempc.fixed_point)")
+                     "then verified by that step: lqempc.core.fixed_point)")
         if r is not None and np.isfinite(r) and 0 < r < 1:
             need = int(np.ceil(np.log(cl["rho"]) / np.log(r)))
             L[0] += (f"; the slowest mode of the LQ closed loop (|λ| = {num(r)}) takes about {need} steps to bring a "
@@ -166,13 +166,13 @@ def _tolerance_table(rep: dict, not_computed: str) -> list[str]:
 
 
 def _planes_note(cert) -> list[str]:
-    """What the invariant-plane certificate (:func:`lqempc.invariant_planes`) proved, or why it declined."""
+    """What the invariant-plane certificate (:func:`lqempc.analysis.invariant_planes`) proved, or why it declined."""
     if not cert:
         return []
     if cert["planes"]:
         names = ", ".join(f"`{p}`" for p in cert["planes"])
         return [f"The hyperplane {names} of an uncontrollable mode is invariant under f, and so is its "
-                "complement (proved exactly; `lqempc.invariant_planes`): from a state off it, the distance to x̄ "
+                "complement (proved exactly; `lqempc.analysis.invariant_planes`): from a state off it, the distance to x̄ "
                 "after N steps is bounded below in closed form. The last column counts the states that bound "
                 "settles for every N ≤ N_max; the rest were decided by phase-1 problems.", ""]
     if cert["declined"]:

@@ -19,7 +19,7 @@ from typing import Callable
 
 from .. import noise
 from ..exceptions import StudyError
-from ..problem import EconomicOCP
+from ..model.problem import EconomicOCP
 from .folder import write_report
 
 __all__ = ["Stage", "StudyContext", "StageSkipped", "run_stages", "quiet_solvers", "NoiseCounter"]

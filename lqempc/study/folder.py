@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from ..exceptions import StudyError
-from ..jsonable import jsonable
+from ..core.jsonable import jsonable
 
 __all__ = ["write_report", "write_text", "check_writable", "study_lock", "load_report", "check_stores",
            "LOCK_NAME"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..problem import EconomicOCP
+from ..model.problem import EconomicOCP
 
 __all__ = ["state_box", "box_states", "study_states", "min_time_states"]
 
@@ -23,7 +23,7 @@ def state_box(prob: EconomicOCP, x_bar: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 def box_states(prob: EconomicOCP, ss, n: int, seed: int = 0) -> np.ndarray:
     """``n`` scrambled Sobol points in :func:`state_box`."""
-    from ..sweep import sobol_states
+    from ..loops.sweep import sobol_states
 
     lo, hi, _ = state_box(prob, ss.x)
     return sobol_states(prob, n, seed=seed, lb=lo, ub=hi)
@@ -31,7 +31,7 @@ def box_states(prob: EconomicOCP, ss, n: int, seed: int = 0) -> np.ndarray:
 
 def study_states(ctx) -> tuple[np.ndarray, dict]:
     """Initial states over the state box: a grid up to ``nx = 2``, scrambled Sobol beyond."""
-    from ..sweep import grid_states, sobol_states
+    from ..loops.sweep import grid_states, sobol_states
 
     prob, st = ctx.prob, ctx.settings
     lo, hi, note = state_box(prob, ctx.ss.x)
@@ -53,7 +53,7 @@ def min_time_states(ctx) -> tuple[np.ndarray, dict]:
     sample is then :func:`lqempc.reachable_states`, with the number drawn and
     kept in the description.  ``reproduce`` keeps the paper's grid.
     """
-    from ..reachable import reachable_basis, reachable_states
+    from ..loops.reachable import reachable_basis, reachable_states
 
     G, desc = study_states(ctx)
     st = ctx.settings

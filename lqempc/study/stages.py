@@ -5,17 +5,18 @@ from __future__ import annotations
 import numpy as np
 
 from ..exceptions import SolverError
-from ..problem import Scheme
+from ..model.problem import Scheme
 from ..status import Status
 from .context import Stage, StudyContext
+from .outlook import stage_feasible_sets, stage_performance
 from .table1 import stage_closed_loops_i, stage_closed_loops_ii, stage_closed_loops_iii, stage_min_time
 
 __all__ = ["STAGES", "restore"]
 
 
 def stage_steady_state(ctx: StudyContext) -> None:
-    from ..lq import linearize
-    from ..steady_state import solve_steady_state
+    from ..lq.approximation import linearize
+    from ..steady.sop import solve_steady_state
 
     ss = solve_steady_state(ctx.prob, progress=lambda i, n, status, cost: ctx.log(
         f"steady state: start {i} of {n}: {status}, cost {cost:.6g}"))
@@ -30,8 +31,8 @@ def stage_steady_state(ctx: StudyContext) -> None:
 
 def restore(ctx: StudyContext) -> None:
     """Rebuild the steady state and LQ data of a resumed study from ``report.json``."""
-    from ..lq import linearize
-    from ..steady_state import SteadyState
+    from ..lq.approximation import linearize
+    from ..steady.sop import SteadyState
 
     d = ctx.rep.get("steady_state")
     if d and d.get("success"):
@@ -42,7 +43,7 @@ def restore(ctx: StudyContext) -> None:
 
 
 def stage_assumptions(ctx: StudyContext) -> None:
-    from ..assumptions import check_assumptions
+    from ..analysis.assumptions import check_assumptions
 
     report = check_assumptions(ctx.prob, steady_state=ctx.ss, N=ctx.settings.N, compare=False,
                                sample_box=ctx.prob.sample_box)
@@ -50,7 +51,7 @@ def stage_assumptions(ctx: StudyContext) -> None:
 
 
 def _comparison(ctx: StudyContext, s: Scheme):
-    from ..compare import compare_lq_nl, default_radii
+    from ..analysis.compare import compare_lq_nl, default_radii
 
     try:
         return compare_lq_nl(ctx.prob, ctx.settings.N, s, steady_state=ctx.ss, lqa=ctx.lqa,
@@ -71,7 +72,7 @@ def _comparison_dict(c) -> dict:
 
 
 def stage_lq_vs_nl(ctx: StudyContext) -> None:
-    from ..assumptions import check_second_order
+    from ..analysis.assumptions import check_second_order
 
     cmps = {s: _comparison(ctx, s) for s in Scheme}
     ctx.rep["lq_vs_nl"] = {s.value: _comparison_dict(c) for s, c in cmps.items()}
@@ -81,8 +82,8 @@ def stage_lq_vs_nl(ctx: StudyContext) -> None:
 
 
 def stage_invariance(ctx: StudyContext) -> None:
-    from ..invariance import adjoint_invariance
-    from ..turnpike import estimate_multiplier
+    from ..analysis.invariance import adjoint_invariance
+    from ..analysis.turnpike import estimate_multiplier
 
     prob, ss, st = ctx.prob, ctx.ss, ctx.settings
     inv = adjoint_invariance(prob, st.N, steady_state=ss)
@@ -106,7 +107,7 @@ def stage_periodic(ctx: StudyContext) -> None:
 
 
 def stage_figures(ctx: StudyContext) -> None:
-    from ..figures import study_figures
+    from .figures import study_figures
 
     figs, failed = study_figures(ctx)
     ctx.rep["figures"] = figs
@@ -125,5 +126,7 @@ STAGES = (  # weights: seconds each stage of the reactor's study took on 2 cores
     Stage("closed loops (ii)", stage_closed_loops_ii, ("steady state",), 3.5),
     Stage("closed loops (iii)", stage_closed_loops_iii, ("steady state",), 0.7),
     Stage("periodic operation", stage_periodic, ("steady state",), 0.5),
+    Stage("feasible sets", stage_feasible_sets, ("steady state",), 0.3),
+    Stage("closed-loop performance", stage_performance, ("steady state",), 1.5),
     Stage("figures", stage_figures, ("steady state",), 2.0),
 )

@@ -25,35 +25,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..loops.closed_loop import closed_loop_steps  # noqa: F401 (named here too, as before)
+
 from .context import StageSkipped, StudyContext
 from .sampling import min_time_states, state_box
 
 __all__ = ["stage_min_time", "stage_closed_loops_i", "stage_closed_loops_ii", "stage_closed_loops_iii",
            "closed_loop_steps", "relative_deviations", "fit_quality", "minimal_horizon_of"]
-
-
-def closed_loop_steps(lqa, rho: float, base: int, cap: "int | None" = None) -> tuple[int, float]:
-    """Closed-loop length long enough for the slowest mode to bring the deviation below ``rho``.
-
-    The slowest mode of the LQ closed loop of scheme (iii) at a long horizon
-    (its spectral radius ``r``, scaled data) contracts a deviation of the
-    size of the box below ``rho`` in ``log(rho)/log(r)`` steps; half again as
-    many are run, at least ``base``, at most ``cap`` (default ``2·base``: a
-    loop that needs more is reported as not having converged, with the mode
-    that needs it).  Returns ``(steps, r)`` (``r`` is NaN where the LQ-OCP
-    has no feedback).
-    """
-    from ..exceptions import SolverError
-    from ..riccati import lq_feedback
-
-    try:
-        r = float(lq_feedback(lqa.scaled(), 50, "iii").spectral_radius)
-    except (SolverError, np.linalg.LinAlgError, ValueError):  # no feedback (not convex): the base length
-        return base, float("nan")
-    if not (0 < r < 1):
-        return base, r
-    cap = 2 * base if cap is None else cap
-    return int(min(cap, max(base, np.ceil(1.5 * np.log(rho) / np.log(r))))), r
 
 
 def _steps(ctx: StudyContext) -> int:
@@ -69,7 +47,7 @@ def _steps(ctx: StudyContext) -> int:
 def relative_deviations(hs, lo: np.ndarray, hi: np.ndarray) -> dict:
     """``N → max |S⁻¹ e|₂`` over the feasible states, ``S = diag(hi − lo)``, ``e`` the loop's eventual deviation
     from ``x̄``: at its fixed point, or the envelope of its last states where it did not settle
-    (:func:`lqempc.sweep.tail_envelope`); failed loops: ``inf``."""
+    (:func:`lqempc.loops.sweep.tail_envelope`); failed loops: ``inf``."""
     idx = hs.feasible_states()
     span = np.where(hi > lo, hi - lo, 1.0)
     out = {}
@@ -82,7 +60,7 @@ def relative_deviations(hs, lo: np.ndarray, hi: np.ndarray) -> dict:
 
 def unsettled(hs, N: int) -> int:
     """Feasible closed loops of horizon ``N`` that ran all their steps without settling at a fixed point (their
-    deviation is the envelope of their last states: :func:`lqempc.sweep.tail_envelope`)."""
+    deviation is the envelope of their last states: :func:`lqempc.loops.sweep.tail_envelope`)."""
     return int(sum(1 for i in hs.feasible_states() if hs.sample(N, i)["success"]
                    and not hs.sample(N, i)["stopped_early"]))
 
@@ -116,7 +94,7 @@ def fit_quality(fit: dict, dev: dict) -> dict:
 
 
 def stage_min_time(ctx: StudyContext) -> None:
-    from ..horizon import min_time_maps, min_time_solver
+    from ..loops.horizon import min_time_maps, min_time_solver
 
     st = ctx.settings
     G, desc = min_time_states(ctx)
@@ -145,7 +123,7 @@ def _store(ctx, scheme: str):
 
 
 def _sweep(ctx: StudyContext, scheme: str, X0, Ns):
-    from ..sweep import stabilizing_horizon
+    from ..loops.sweep import stabilizing_horizon
 
     st = ctx.settings
     return stabilizing_horizon(ctx.prob, scheme, X0, Ns, steady_state=ctx.ss, executor=ctx.executor,
@@ -181,14 +159,14 @@ def stage_closed_loops_i(ctx: StudyContext) -> None:
 
 
 def _x0_cl(ctx) -> np.ndarray:
-    from ..sweep import sobol_states
+    from ..loops.sweep import sobol_states
 
     lo, hi = _box(ctx)
     return sobol_states(ctx.prob, ctx.settings.n_states, seed=ctx.settings.seed, lb=lo, ub=hi)
 
 
 def stage_closed_loops_ii(ctx: StudyContext) -> None:
-    from ..sweep import fit_exponential
+    from ..loops.sweep import fit_exponential
 
     st = ctx.settings
     X0 = _x0_cl(ctx)

@@ -2,7 +2,7 @@
 
 Run with that checkout first on ``PYTHONPATH``.  ``tests/data/signatures_2cfbe85.json`` was written from the
 release before issue 19 (``git worktree add /tmp/old 2cfbe85``; ``PYTHONPATH=/tmp/old python
-tests/data/public_signatures.py``); ``tests/test_compat.py`` checks that every parameter of it still works.
+tests/data/public_signatures.py``); ``tests/test_api_compat.py`` checks that every parameter of it still works.
 """
 
 import inspect
