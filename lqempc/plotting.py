@@ -523,7 +523,8 @@ def plot_feasible_sets(outline: dict, path=None, N_max: "int | None" = None):
     names = outline.get("names") or ["x[0]", "x[1]"]
     ax.set_xlabel(_tex_name(names[0]))
     ax.set_ylabel(_tex_name(names[1]))
-    ax.set_title("feasible sets of the LQ approximation")
+    ax.set_title("feasible sets of the LQ approximation" + (f"\n(a slice {outline['slice']})"
+                                                             if outline.get("slice") else ""))
     ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8, frameon=False)
     fig.tight_layout()
     if path is not None:

@@ -55,9 +55,14 @@ def feasible_sets(rep: dict, paper: bool) -> list:
         o = d["outside_kernel"]
         L += [f"Of the {o['of']} sampled states, {o['count']} lie in the (ii)/(iii) set at N = {o['N']} but outside "
               "the kernel (states whose OCP is feasible now and infeasible at a later step)."]
-    if min(d["i"]["dimension"]) < len(d["box"][0]):
-        L += ["", "Scheme (i)'s sets are lower-dimensional: x_N = x̄ is reachable only from an affine subspace of "
-                  "states through x̄ (an uncontrollable mode of (A, B) that does not vanish in N steps)."]
+    nx, dims = len(d["box"][0]), d["i"]["dimension"]
+    if max(dims) < nx:
+        L += ["", "Scheme (i)'s sets are lower-dimensional at every N: x_N = x̄ is reachable only from an affine "
+                  "subspace of states through x̄ (an uncontrollable mode of (A, B) that does not vanish in N steps)."]
+    elif min(dims) < nx:
+        k = max(N for N, m in zip(d["N"], dims) if m < nx)
+        L += ["", f"Scheme (i)'s sets are lower-dimensional up to N = {k}: so few steps of the inputs reach x̄ "
+                  "only from a subspace of states of that dimension."]
     if d.get("figure"):
         L += ["", f"![Feasible sets]({d['figure']})"]
     return L + [""]

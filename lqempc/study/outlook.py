@@ -48,11 +48,13 @@ def stage_feasible_sets(ctx: StudyContext) -> None:
         in_K = [K.contains(x, 1e-7) for x in X0]
         out["outside_kernel"] = {"count": int(sum(a and not b for a, b in zip(inside, in_K))), "of": len(X0),
                                  "N": Nm}
-    if ctx.prob.nx == 2:
-        dims = (0, 1)
-        out["outline"] = {"i": {str(N): sets_i[N - 1].boundary(dims).tolist() for N in FIGURE_N if N <= Nm},
-                          "ii_iii": sets_ii[-1].boundary(dims).tolist(), "kernel": K.set.boundary(dims).tolist(),
-                          "x_bar": ctx.ss.x.tolist(), "names": list(ctx.prob.x_names)}
+    if ctx.prob.nx >= 2:  # two states: the sets; more: their slices through x̄ in the first two states
+        dims, at = (0, 1), ctx.ss.x
+        out["outline"] = {"i": {str(N): sets_i[N - 1].boundary(dims, at).tolist() for N in FIGURE_N if N <= Nm},
+                          "ii_iii": sets_ii[-1].boundary(dims, at).tolist(),
+                          "kernel": K.set.boundary(dims, at).tolist(), "x_bar": ctx.ss.x[:2].tolist(),
+                          "names": list(ctx.prob.x_names[:2]),
+                          "slice": None if ctx.prob.nx == 2 else "through x̄ in the other states"}
         from ..plotting import plot_feasible_sets
 
         plot_feasible_sets(out["outline"], ctx.out / "feasible_sets.png", N_max=Nm)
