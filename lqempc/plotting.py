@@ -495,7 +495,20 @@ def plot_deviation_fit(N_values, deviations, fit=None, paper=(7.6e-2, 0.29)):
 
 def plot_feasible_sets(outline: dict, path=None, N_max: "int | None" = None):
     """Figure 1 (left) of the paper carried further: scheme (i)'s LQ feasible sets for several N, nested, with
-    the set of (ii)/(iii) and the viability kernel (``outline`` from the study's "feasible sets" stage)."""
+    the set of (ii)/(iii) and the viability kernel (``outline`` from the study's "feasible sets" stage).
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> from lqempc.plotting import plot_feasible_sets
+    >>> prob = lq.models.cstr()
+    >>> S = {str(N): lq.feasible_set(prob, N, "i").boundary().tolist() for N in (1, 3)}
+    >>> box = lq.feasible_set(prob, 3, "ii").boundary().tolist()
+    >>> fig = plot_feasible_sets({"i": S, "ii_iii": box, "kernel": box, "x_bar": [0.5, 0.5],
+    ...                           "names": ["x_A", "x_B"]}, N_max=3)
+    >>> [t.get_text() for t in fig.axes[0].get_legend().get_texts()][:3]
+    ['(ii)/(iii), N = 3', 'viability kernel', '(i), N = 1']
+    """
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.2, 4.4))
     poly = lambda v: np.asarray(v, float).reshape(-1, 2)
@@ -534,7 +547,16 @@ def plot_feasible_sets(outline: dict, path=None, N_max: "int | None" = None):
 
 
 def plot_regret(summary: list, path=None):
-    """Closed-loop regret against N, one curve per scheme (mean and worst over the initial states)."""
+    """Closed-loop regret against N, one curve per scheme (mean and worst over the initial states).
+
+    Examples
+    --------
+    >>> from lqempc.plotting import plot_regret
+    >>> fig = plot_regret([{"scheme": "ii", "N": n, "mean": 10.0 / n, "worst": 12.0 / n, "count": 2}
+    ...                    for n in (1, 2, 5)])
+    >>> fig.axes[0].get_xlabel()
+    'horizon N'
+    """
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.2, 3.6))
     colors = {"i": "C0", "ii": "C1", "iii": "C2"}

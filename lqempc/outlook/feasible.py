@@ -76,6 +76,17 @@ class FeasibleSet(Result):
     resolution : str
         What the sampled answer is worth: the number of points and their spacing.
     detail : str
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> prob = lq.models.cstr()
+    >>> S = lq.feasible_set(prob, 4, "i")
+    >>> S.method, S.dimension, S.volume_fraction(), S.contains([0.55, 0.45])
+    ('lq', 1, 0.0, True)
+    >>> S.boundary().round(3)                   # the segment's ends, on x_A + x_B = 1
+    array([[0.167, 0.833],
+           [0.999, 0.001]])
     """
 
     scheme: Scheme
@@ -168,6 +179,13 @@ class ViabilityKernel(Result):
     set : FeasibleSet
         The kernel (``scheme`` and ``N`` of the set are those of the recursion it came from).
     detail : str
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> K = lq.viability_kernel(lq.models.cstr())
+    >>> K.converged, K.volume_fraction()       # the reactor's box is invariant under some input
+    (True, 1.0)
     """
 
     method: str
@@ -337,7 +355,15 @@ def _feasible_by_ocp(prob: EconomicOCP, ss: SteadyState, X: np.ndarray, N: int) 
 
 def feasible_sets(prob: EconomicOCP, N_max: int, scheme, *, steady_state: Optional[SteadyState] = None,
                   method: str = "auto", box=None, resolution: Optional[int] = None) -> list:
-    """:func:`feasible_set` for ``N = 1..N_max`` at once (the LQ recursion, or one map of the samples)."""
+    """:func:`feasible_set` for ``N = 1..N_max`` at once (the LQ recursion, or one map of the samples).
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> sets = lq.feasible_sets(lq.models.cstr(), 6, "i", method="sampled", resolution=5)
+    >>> sets[0].volume_fraction(), sets[-1].volume_fraction()   # x̄ alone; the 5 grid points of the line
+    (0.04, 0.2)
+    """
     s = as_scheme(scheme)
     N_max = check_horizon(N_max)
     if method not in ("auto", "lq", "sampled"):
@@ -383,6 +409,12 @@ def feasible_set(prob: EconomicOCP, N: int, scheme, *, steady_state: Optional[St
     Returns
     -------
     FeasibleSet
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> lq.feasible_set(lq.models.cstr(), 3, "iii").volume_fraction()
+    1.0
     """
     return feasible_sets(prob, check_horizon(N), scheme, steady_state=steady_state, method=method, box=box,
                          resolution=resolution)[N - 1]
@@ -396,6 +428,13 @@ def viability_kernel(prob: EconomicOCP, *, steady_state: Optional[SteadyState] =
     ``"lq"`` (and ``"auto"``): the LQ approximation's, exact with a certificate when the recursion converges
     (module Notes); ``"sampled"``: the nonlinear model's outer approximation at the samples, the states from
     which the constraints can be kept for ``horizon`` steps.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> K = lq.viability_kernel(lq.models.cstr(), method="sampled", resolution=5, horizon=5)
+    >>> K.method, K.converged, K.volume_fraction()
+    ('sampled', False, 1.0)
     """
     if method not in ("auto", "lq", "sampled"):
         raise ModelError(f"method must be 'auto', 'lq' or 'sampled', got {method!r}")

@@ -46,7 +46,17 @@ REGRET_TOL = 1e-6
 
 @dataclass(frozen=True)
 class PerformanceRow(Result):
-    """One closed loop against its benchmark (module Notes)."""
+    """One closed loop against its benchmark (module Notes).
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> perf = lq.closed_loop_performance(lq.models.cstr(), [[0.6, 0.4]], [3], schemes=("iii",), T=40,
+    ...                                   serial=True)
+    >>> r = perf.rows[0]
+    >>> r.scheme, r.N, r.status, bool(0 <= r.regret < 1e-2)
+    ('iii', 3, 'ok', True)
+    """
 
     scheme: str
     N: int
@@ -73,6 +83,15 @@ class ClosedLoopPerformance(Result):
         What the benchmark is.
     stage_cost : float
         ``ℓ(x̄, ū)``.
+
+    Examples
+    --------
+    >>> import lqempc as lq
+    >>> perf = lq.closed_loop_performance(lq.models.cstr(), [[0.6, 0.4]], [2, 5], schemes=("ii",), T=60,
+    ...                                   serial=True)
+    >>> s = perf.summary()
+    >>> bool(s[("ii", 5)]["worst"] < s[("ii", 2)]["worst"])      # (ii)'s regret falls with N
+    True
     """
 
     rows: tuple

@@ -16,7 +16,7 @@ FIGURE_N = (1, 2, 3, 4, 6, 10)
 
 
 def _n_max(ctx: StudyContext) -> int:
-    return int(min(ctx.settings.N_max, 20))
+    return int(min(ctx.settings.N_max, 10 if ctx.settings.quick else 20))
 
 
 def stage_feasible_sets(ctx: StudyContext) -> None:
@@ -71,14 +71,16 @@ def stage_performance(ctx: StudyContext) -> None:
         raise StageSkipped("a composed model's closed loops take minutes each: run "
                            "lqempc.outlook.performance.closed_loop_performance on chosen states")
     st = ctx.settings
-    Ns = [N for N in PERFORMANCE_N if N <= max(st.N_ii)]
+    Ns = [N for N in (PERFORMANCE_N[:3] if st.quick else PERFORMANCE_N) if N <= max(st.N_ii)]
+    n_states = 2 if st.quick else 4
     reach = sorted((d for d in ctx.rep.get("min_time") or [] if d["N"]), key=lambda d: -d["N"])
     if reach:  # states every scheme can start from: scheme (i) reaches x̄ from them
-        pick = np.unique(np.linspace(0, len(reach) - 1, min(4, len(reach))).round().astype(int))
+        pick = np.unique(np.linspace(0, len(reach) - 1, min(n_states, len(reach))).round().astype(int))
         X0, where = np.array([reach[i]["x0"] for i in pick]), (
             f"{len(pick)} of the {len(reach)} sampled states from which scheme (i) reaches x̄ (the hardest first)")
     else:
-        X0, where = _x0_cl(ctx)[:4], "Sobol states of the box (scheme (i) reaches x̄ from none of the sampled states)"
+        X0 = _x0_cl(ctx)[:n_states]
+        where = "Sobol states of the box (scheme (i) reaches x̄ from none of the sampled states)"
     perf = closed_loop_performance(ctx.prob, X0, Ns, steady_state=ctx.ss, T=_steps(ctx), executor=ctx.executor,
                                    quiet=True, store=ctx.out / "performance.sqlite")
     d = perf.to_dict()
