@@ -43,8 +43,10 @@ def main():
         if a.docs:
             docs.mkdir(parents=True, exist_ok=True)
             command = f"python analysis/periodic.py --periods {a.periods}" + (" --quick" if a.quick else "")
-            head = md.splitlines()[0].lstrip("#").strip()
-            body = "\n".join(md.splitlines()[1:])
+            # the figure's path is read from the page that includes this file (docs/validation.md)
+            page = "\n".join(lq.periodic_markdown(d, figure=f"validation/{fig}" if fig else None)) + "\n"
+            head = page.splitlines()[0].lstrip("#").strip()
+            body = "\n".join(page.splitlines()[1:])
             (docs / f"periodic_{name}.md").write_text(
                 f"### {head}: `{name}`\n\n{stamp(command)} The study took {st.time_s:.0f} s.\n\n"
                 + body.replace("\n## ", "\n#### ").replace("\n### ", "\n#### ") + "\n")
