@@ -107,8 +107,32 @@ def project(P: Polyhedron, keep: int) -> Polyhedron:
         return _canonical(P)
     if P.is_empty():
         return Polyhedron(np.zeros((1, keep)), -np.ones(1), np.zeros((0, keep)), np.zeros(0))
-    out = cdd.block_elimination(_to_cdd(P), set(range(keep + 1, P.n + 1)))
-    return _canonical(_from_cdd(out, keep))
+    # one variable at a time by Fourier–Motzkin, redundancy removed after each (cddlib's block elimination,
+    # a double-description run, took 20x longer on a 3-state model's scheme (i) sets at N = 20)
+    Q = P
+    for n in range(P.n, keep, -1):
+        Q = _canonical(Q)
+        if Q.E.shape[0] and np.abs(Q.E[:, -1]).max() > 1e-9:
+            Q = _substitute(Q)  # an equality holds the variable: solve it for the variable
+            continue
+        flat = Polyhedron(np.vstack([Q.H, Q.E, -Q.E]), np.concatenate([Q.h, Q.e, -Q.e]), np.zeros((0, n)),
+                          np.zeros(0))  # cddlib's Fourier–Motzkin takes no equalities
+        Q = _from_cdd(cdd.fourier_elimination(_to_cdd(flat)), n - 1)
+    return _canonical(Q)
+
+
+def _substitute(P: Polyhedron) -> Polyhedron:
+    """Eliminate the last variable with the equality whose coefficient on it is the largest."""
+    i = int(np.argmax(np.abs(P.E[:, -1])))
+    a, b = P.E[i], P.e[i]
+    x = -a[:-1] / a[-1]  # x_n = x · x' + b / a_n
+    c = b / a[-1]
+    H = P.H[:, :-1] + np.outer(P.H[:, -1], x)
+    h = P.h - P.H[:, -1] * c
+    rest = [j for j in range(P.E.shape[0]) if j != i]
+    E = P.E[rest, :-1] + np.outer(P.E[rest, -1], x)
+    e = P.e[rest] - P.E[rest, -1] * c
+    return Polyhedron(H.reshape(-1, P.n - 1), h, E.reshape(-1, P.n - 1), e)
 
 
 def _to_cdd(P: Polyhedron):
@@ -125,14 +149,16 @@ def _to_cdd(P: Polyhedron):
 def _from_cdd(mat, n: int) -> Polyhedron:
     A = np.array(mat.array, float).reshape(-1, n + 1)
     lin = sorted(mat.lin_set)
-    ineq = [i for i in range(A.shape[0]) if i not in set(lin)]
+    lin_set = set(lin)
+    ineq = [i for i in range(A.shape[0]) if i not in lin_set]
     scale = np.maximum(np.abs(A[:, 1:]).max(axis=1, initial=0.0), 1e-300)
     keep = [i for i in ineq if np.abs(A[i, 1:]).max(initial=0.0) > _ZERO * max(1.0, abs(A[i, 0]))]
     E = -A[lin, 1:] / scale[lin, None] if lin else np.zeros((0, n))
     e = A[lin, 0] / scale[lin] if lin else np.zeros(0)
     H = -A[keep, 1:] / scale[keep, None] if keep else np.zeros((0, n))
     h = A[keep, 0] / scale[keep] if keep else np.zeros(0)
-    infeasible = [i for i in ineq if i not in keep and A[i, 0] < -_ZERO]
+    kept = set(keep)
+    infeasible = [i for i in ineq if i not in kept and A[i, 0] < -_ZERO]
     if infeasible:  # 0 <= b < 0: empty
         return Polyhedron(np.zeros((1, n)), -np.ones(1), np.zeros((0, n)), np.zeros(0))
     return Polyhedron(H.reshape(-1, n), h, E.reshape(-1, n), e)
@@ -144,6 +170,12 @@ def _canonical(P: Polyhedron) -> Polyhedron:
 
     if P.H.shape[0] + P.E.shape[0] == 0:
         return P
+    if P.H.shape[0] > 1:  # duplicates (Fourier–Motzkin makes many) cost cddlib an LP each: drop them first
+        s = np.maximum(np.abs(P.H).max(axis=1), 1e-300)
+        rows = np.column_stack([P.H / s[:, None], P.h / s])
+        _, first = np.unique(np.round(rows, 10), axis=0, return_index=True)
+        first = np.sort(first)
+        P = Polyhedron(rows[first, :-1], rows[first, -1], P.E, P.e)
     mat = _to_cdd(P)
     cdd.matrix_canonicalize(mat)
     return _from_cdd(mat, P.n)

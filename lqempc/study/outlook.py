@@ -16,7 +16,10 @@ FIGURE_N = (1, 2, 3, 4, 6, 10)
 
 
 def _n_max(ctx: StudyContext) -> int:
-    return int(min(ctx.settings.N_max, 10 if ctx.settings.quick else 20))
+    """Horizons of the sets: up to 20 for two states; 10 beyond, or with --quick (the facets of scheme (i)'s
+    sets grow with N, and each projection removes redundant rows by one LP per row: 4 s for a 3-state model's
+    N = 1..20, 0.5 s for N = 1..10)."""
+    return int(min(ctx.settings.N_max, 20 if ctx.prob.nx <= 2 and not ctx.settings.quick else 10))
 
 
 def stage_feasible_sets(ctx: StudyContext) -> None:
