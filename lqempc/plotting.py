@@ -549,6 +549,9 @@ def plot_feasible_sets(outline: dict, path=None, N_max: "int | None" = None):
 def plot_regret(summary: list, path=None):
     """Closed-loop regret against N, one curve per scheme (mean and worst over the initial states).
 
+    A regret at or below 0 is the solvers' tolerance (the benchmark is a lower bound): on a log axis it is drawn
+    hollow, at the bottom of the axis, and said so in the legend.
+
     Examples
     --------
     >>> from lqempc.plotting import plot_regret
@@ -558,24 +561,35 @@ def plot_regret(summary: list, path=None):
     'horizon N'
     """
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(5.2, 3.6))
+    fig, ax = plt.subplots(figsize=(5.4, 3.8))
     colors = {"i": "C0", "ii": "C1", "iii": "C2"}
-    positive = []
-    for s in ("i", "ii", "iii"):
-        rows = sorted((r for r in summary if r["scheme"] == s and r["count"]), key=lambda r: r["N"])
-        if not rows:
+    rows = {s: sorted((r for r in summary if r["scheme"] == s and r["count"]), key=lambda r: r["N"])
+            for s in ("i", "ii", "iii")}
+    vals = np.array([r[k] for rs in rows.values() for r in rs for k in ("mean", "worst")], float)
+    pos = vals[vals > 0]
+    log = pos.size > 0 and pos.max() / pos.min() > 100
+    floor = 0.3 * pos.min() if pos.size else 1.0
+    hollow = False
+    for s, rs in rows.items():
+        if not rs:
             continue
-        N = [r["N"] for r in rows]
-        worst = np.array([r["worst"] for r in rows], float)
-        mean = np.array([r["mean"] for r in rows], float)
-        positive += list(worst[worst > 0])
-        ax.plot(N, np.maximum(worst, 1e-16), "o-", color=colors[s], label=f"({s}) worst")
-        ax.plot(N, np.maximum(mean, 1e-16), "s--", color=colors[s], alpha=0.6, label=f"({s}) mean")
-    if positive and max(positive) / max(min(positive), 1e-16) > 100:
+        N = np.array([r["N"] for r in rs])
+        for key, style in (("worst", "o-"), ("mean", "s--")):
+            v = np.array([r[key] for r in rs], float)
+            low = v <= 0
+            hollow |= bool(low.any()) and log
+            shown = np.where(low, floor, v) if log else v
+            ax.plot(N, shown, style, color=colors[s], alpha=1.0 if key == "worst" else 0.6, label=f"({s}) {key}")
+            if log and low.any():
+                ax.plot(N[low], shown[low], "o", mfc="white", mec=colors[s], zorder=5)
+    if log:
         ax.set_yscale("log")
+    if hollow:
+        ax.plot([], [], "o", mfc="white", mec="0.3", label="≤ 0 (solver tolerance)")
+    Ns = sorted({r["N"] for rs in rows.values() for r in rs})
+    ax.set_xticks(Ns)
     ax.set_xlabel("horizon N")
     ax.set_ylabel("regret (cost units)")
-    ax.xaxis.get_major_locator().set_params(integer=True)
     ax.set_title("closed-loop economic regret against the best T-step input")
     ax.legend(fontsize=8, ncol=2, frameon=False)
     fig.tight_layout()
