@@ -16,7 +16,7 @@ from ..core.results import Result
 from ..model.problem import EconomicOCP, Scheme, as_scheme, check_horizon, check_state, check_steps
 from ..steady.sop import SteadyState, default_steady_state
 
-__all__ = ["ClosedLoop", "simulate_closed_loop", "closed_loop_steps"]
+__all__ = ["ClosedLoop", "simulate_closed_loop", "closed_loop_steps", "stage_cost_sum"]
 
 
 @dataclass(frozen=True)
@@ -271,3 +271,10 @@ def closed_loop_steps(lqa, rho: float, base: int, cap: "int | None" = None) -> t
         return base, r
     cap = 2 * base if cap is None else cap
     return int(min(cap, max(base, np.ceil(1.5 * np.log(rho) / np.log(r))))), r
+
+
+def stage_cost_sum(prob: EconomicOCP, X, U) -> float:
+    """``Σ_k ℓ(x_k, u_k)`` over the rows of ``U`` (and the first ``len(U)`` rows of ``X``), in one mapped call."""
+    U = np.asarray(U, float)
+    X = np.asarray(X, float)[:len(U)]
+    return float(np.sum(np.asarray(prob.ell.map(len(U))(X.T, U.T), float)))

@@ -155,10 +155,11 @@ def _run_sample(payload: dict) -> dict:
 def _stage_cost_sum(prob: EconomicOCP, cl) -> float:
     """``Σ_k ℓ(x_k, u_k)`` over the loop's steps, for its economic performance (:mod:`lqempc.outlook`); NaN
     where Steffensen's jumps make the states not a trajectory, or where the loop failed."""
+    from .closed_loop import stage_cost_sum
+
     if cl.jumps or not cl.success or len(cl.u) == 0:
         return float("nan")
-    X, U = np.asarray(cl.x, float)[:len(cl.u)], np.asarray(cl.u, float)
-    return float(np.sum(np.asarray(prob.ell.map(len(U))(X.T, U.T), float)))
+    return stage_cost_sum(prob, cl.x, cl.u)
 
 
 # -- store ----------------------------------------------------------------------------

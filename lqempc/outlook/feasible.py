@@ -112,9 +112,7 @@ class FeasibleSet(Result):
         decision made there; ``ValueError`` elsewhere, where the sampled set says nothing)."""
         x = np.asarray(x, float).reshape(-1)
         if self.polyhedron is not None:
-            scale = np.maximum(np.abs(np.asarray(self.box[1]) - np.asarray(self.box[0])), 1.0)
-            P = self.polyhedron
-            return Polyhedron(P.H * scale[None, :], P.h, P.E * scale[None, :], P.e).contains(x / scale, tol)
+            return self.polyhedron.contains(x, tol)
         d = np.abs(self.samples - x[None, :]).max(axis=1)
         i = int(np.argmin(d))
         if d[i] > 1e-12 * max(1.0, float(np.abs(x).max())):
@@ -239,6 +237,14 @@ def _state_box(prob: EconomicOCP, box=None) -> tuple:
     return lo[:prob.nx].copy(), hi[:prob.nx].copy()
 
 
+def _lq_setup(lqa: LQApproximation, box, prob: Optional[EconomicOCP]) -> tuple:
+    """The scaled data, ``Z``, ``X = proj_x Z`` and the state box both LQ recursions start from."""
+    lqs = lqa.scaled()
+    Z = _stage_set(lqs)
+    bx = _state_box(prob, box) if prob is not None else _lq_box(lqa, box)
+    return lqs, Z, project(Z, lqa.nx), bx
+
+
 def lq_feasible_sets(lqa: LQApproximation, N_max: int, scheme, *, box=None, prob: Optional[EconomicOCP] = None
                      ) -> list:
     """The LQ approximation's feasible sets of ``scheme`` for ``N = 1..N_max``, by one backward recursion.
@@ -260,11 +266,8 @@ def lq_feasible_sets(lqa: LQApproximation, N_max: int, scheme, *, box=None, prob
     """
     s = as_scheme(scheme)
     N_max = check_horizon(N_max)
-    lqs = lqa.scaled()
-    Z = _stage_set(lqs)
-    X = project(Z, lqa.nx)
+    lqs, Z, X, bx = _lq_setup(lqa, box, prob)
     S = Polyhedron.point(np.zeros(lqa.nx)) if s is Scheme.TERMINAL_EQUALITY else X
-    bx = _state_box(prob, box) if prob is not None else _lq_box(lqa, box)
     out = []
     for N in range(1, N_max + 1):
         S = _pre(S, Z, lqs)
@@ -299,11 +302,8 @@ def lq_viability_kernel(lqa: LQApproximation, *, max_iter: int = 50, box=None,
     >>> K.converged, K.iterations, K.volume_fraction()
     (True, 0, 1.0)
     """
-    lqs = lqa.scaled()
-    Z = _stage_set(lqs)
-    X = project(Z, lqa.nx)
+    lqs, Z, X, bx = _lq_setup(lqa, box, prob)
     K = X
-    bx = _state_box(prob, box) if prob is not None else _lq_box(lqa, box)
     for j in range(max_iter + 1):
         nxt = intersect(_pre(K, Z, lqs), X)
         if K.contained_in(nxt):
@@ -325,15 +325,13 @@ def _samples(prob: EconomicOCP, box, resolution) -> tuple:
     lo, hi = box
     if not np.all(np.isfinite(lo) & np.isfinite(hi)):
         raise ModelError("a sampled feasible set needs a finite state box: pass box=(lo, hi)")
+    from ..loops.sweep import grid_states, sobol_states
+
     n = 21 if resolution is None else int(resolution)
     if prob.nx <= 2:
-        axes = [np.linspace(lo[i], hi[i], n) for i in range(prob.nx)]
-        X = np.array(np.meshgrid(*axes, indexing="ij")).reshape(prob.nx, -1).T
-        return X, f"a {' × '.join([str(n)] * prob.nx)} grid of the state box (spacing {(hi - lo) / (n - 1)})"
-    from scipy.stats import qmc
-
-    X = lo + (hi - lo) * qmc.Sobol(d=prob.nx, scramble=True, seed=0).random(n)
-    return X, f"{n} scrambled Sobol points of the state box"
+        return (grid_states(prob, n, lb=lo, ub=hi),
+                f"a {' × '.join([str(n)] * prob.nx)} grid of the state box (spacing {(hi - lo) / (n - 1)})")
+    return sobol_states(prob, n, seed=0, lb=lo, ub=hi), f"{n} scrambled Sobol points of the state box"
 
 
 def _feasible_by_ocp(prob: EconomicOCP, ss: SteadyState, X: np.ndarray, N: int) -> np.ndarray:

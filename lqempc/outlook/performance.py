@@ -117,18 +117,15 @@ class ClosedLoopPerformance(Result):
                     "count": len(v["regrets"]), "of": v["of"]} for k, v in out.items()}
 
 
-def _trajectory_cost(prob: EconomicOCP, X: np.ndarray, U: np.ndarray) -> float:
-    return float(np.sum(np.asarray(prob.ell.map(len(U))(np.asarray(X, float).T, np.asarray(U, float).T), float)))
-
-
 def _benchmark(prob: EconomicOCP, ss: SteadyState, x0: np.ndarray, T: int, ell_bar: float) -> tuple:
     """``(J⋆, status)``: scheme (iii) with horizon ``T`` from ``x0``, its cost recomputed from its trajectory."""
+    from ..loops.closed_loop import stage_cost_sum
     from ..ocp.solver import solve_ocp
 
     sol = solve_ocp(prob, x0, T, "iii", steady_state=ss)
     if not sol.success:
         return float("nan"), str(sol.status)
-    J = _trajectory_cost(prob, sol.x[:-1], sol.u) - T * ell_bar + float(ss.lam @ (sol.x[-1] - ss.x))
+    J = stage_cost_sum(prob, sol.x, sol.u) - T * ell_bar + float(ss.lam @ (sol.x[-1] - ss.x))
     return J, "solved"
 
 
